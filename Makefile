@@ -1,0 +1,47 @@
+# Two commands set up a fresh clone and use it: `make demo` (the main job) and `make test`.
+# Both bootstrap what they need (Debian packages, .venv, the package with its extras) and are idempotent.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+DEB_PACKAGES := libusb-1.0-0 libgl1 libgomp1
+OUT ?= out
+
+.PHONY: all setup deps demo test lint format bench clean
+
+all: test
+
+deps:
+	@bash scripts/install-deb.sh $(DEB_PACKAGES)
+
+$(STAMP): pyproject.toml
+	@$(MAKE) --no-print-directory deps
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e ".[dev,ros]"
+	@touch $(STAMP)
+
+setup: $(STAMP)
+
+demo: setup
+	$(VENV)/bin/eventbot-mission --world default --seed 0 --out $(OUT)/demo
+
+test: setup
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+	$(PY) -m pytest -q
+
+lint: setup
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
+format: setup
+	$(VENV)/bin/ruff format .
+	$(VENV)/bin/ruff check --fix .
+
+bench: setup
+	@for b in benchmarks/*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
+
+clean:
+	rm -rf $(OUT) .pytest_cache build *.egg-info

@@ -1,0 +1,1 @@
+"""eventbot behaviors package."""

@@ -1,0 +1,1 @@
+"""eventbot perception package."""

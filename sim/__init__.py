@@ -1,0 +1,1 @@
+"""eventbot sim package."""
