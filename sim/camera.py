@@ -23,7 +23,9 @@ def intrinsics_from_fov(width: int, height: int, vfov_deg: float) -> np.ndarray:
     return np.array([[fy, 0.0, (width - 1) / 2.0], [0.0, fy, (height - 1) / 2.0], [0.0, 0.0, 1.0]])
 
 
-def projection_matrix(K: np.ndarray, width: int, height: int, near: float = 0.02, far: float = 20.0) -> list[float]:
+def projection_matrix(
+    K: np.ndarray, width: int, height: int, near: float = 0.02, far: float = 20.0
+) -> list[float]:
     """pybullet (column-major OpenGL) projection matrix that renders exactly as ``K`` projects.
 
     The half-pixel terms map OpenGL's pixel-centre-at-(i + 0.5) onto OpenCV's pixel-centre-at-i."""
@@ -39,16 +41,6 @@ def projection_matrix(K: np.ndarray, width: int, height: int, near: float = 0.02
         ]
     )
     return P.T.reshape(-1).tolist()
-
-
-def intrinsics_from_projection(proj: list[float] | np.ndarray, width: int, height: int) -> np.ndarray:
-    """Inverse of :func:`projection_matrix`: K from a pybullet projection matrix (e.g. ``computeProjectionMatrixFOV``)."""
-    P = np.asarray(proj, dtype=np.float64).reshape(4, 4).T
-    fx = P[0, 0] * width / 2.0
-    fy = P[1, 1] * height / 2.0
-    cx = (1.0 - P[0, 2]) * width / 2.0 - 0.5
-    cy = (P[1, 2] + 1.0) * height / 2.0 - 0.5
-    return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
 
 
 def view_matrix(T_world_cam: np.ndarray) -> list[float]:
@@ -72,7 +64,9 @@ def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
     return T
 
 
-def project(K: np.ndarray, T_world_cam: np.ndarray, points_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def project(
+    K: np.ndarray, T_world_cam: np.ndarray, points_world: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Project N x 3 world points; returns (N x 2 pixels, N depths along the optical axis)."""
     pts = np.atleast_2d(np.asarray(points_world, dtype=np.float64))
     T_cam_world = np.linalg.inv(T_world_cam)

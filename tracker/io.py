@@ -158,7 +158,9 @@ def _parse_number(buf, i, end):
 
 
 @numba.njit(cache=True, nogil=True)
-def _parse_events_chunk(buf, n_bytes, out_t, out_x, out_y, out_p, k0, line0, t_prev, width, height, allow_unsorted):
+def _parse_events_chunk(
+    buf, n_bytes, out_t, out_x, out_y, out_p, k0, line0, t_prev, width, height, allow_unsorted
+):
     """Parse whole lines of buf[:n_bytes] into the output columns from index k0.
 
     Returns (events written, lines consumed, status, offending line number (1-based), bytes consumed, last t,
@@ -306,7 +308,9 @@ def write_events_txt(path: str | os.PathLike, events: np.ndarray) -> None:
         for i in range(0, events.size, step):
             e = events[i : i + step]
             cols = np.column_stack([e["x"], e["y"], (e["p"] > 0).astype(np.int64)])
-            lines = [f"{t:.9f} {x} {y} {p}\n" for t, (x, y, p) in zip(e["t"].tolist(), cols.tolist(), strict=True)]
+            lines = [
+                f"{t:.9f} {x} {y} {p}\n" for t, (x, y, p) in zip(e["t"].tolist(), cols.tolist(), strict=True)
+            ]
             f.writelines(lines)
 
 
@@ -319,7 +323,11 @@ def _cache_dir_for(txt: Path) -> Path:
 
 
 def load_events(
-    path: str | os.PathLike, sensor_size: tuple[int, int] | None = None, *, sort: bool = False, cache: bool = True
+    path: str | os.PathLike,
+    sensor_size: tuple[int, int] | None = None,
+    *,
+    sort: bool = False,
+    cache: bool = True,
 ) -> tuple[np.ndarray, int]:
     """Load events from ``events.txt`` (or a ``.npy`` of :data:`EVENT_DTYPE`), using and refreshing the binary cache.
 
@@ -416,15 +424,21 @@ def read_images_txt(path: str | os.PathLike, *, check_files: bool = True) -> lis
                 continue
             parts = s.split()
             if len(parts) != 2:
-                raise DatasetError(f"{path}: line {lineno}: expected 't images/frame_XXXXXXXX.png', got {s!r}")
+                raise DatasetError(
+                    f"{path}: line {lineno}: expected 't images/frame_XXXXXXXX.png', got {s!r}"
+                )
             try:
                 t = float(parts[0])
             except ValueError:
-                raise DatasetError(f"{path}: line {lineno}: the timestamp {parts[0]!r} is not a number") from None
+                raise DatasetError(
+                    f"{path}: line {lineno}: the timestamp {parts[0]!r} is not a number"
+                ) from None
             if t < 0:
                 raise DatasetError(f"{path}: line {lineno}: the timestamp {t} is negative")
             if frames and t < frames[-1].t:
-                raise DatasetError(f"{path}: line {lineno}: the timestamp {t} goes backwards (after {frames[-1].t})")
+                raise DatasetError(
+                    f"{path}: line {lineno}: the timestamp {t} goes backwards (after {frames[-1].t})"
+                )
             img = path.parent / parts[1]
             if check_files and not img.is_file():
                 raise DatasetError(f"{path}: line {lineno}: the image file {img} is missing")
@@ -477,7 +491,9 @@ def read_dataset(
     if (root / "calib.txt").is_file():
         calib = read_calib(root / "calib.txt")
     elif require_calib:
-        raise DatasetError(f"{root / 'calib.txt'}: calibration file not found (expected 'fx fy cx cy k1 k2 p1 p2 k3')")
+        raise DatasetError(
+            f"{root / 'calib.txt'}: calibration file not found (expected 'fx fy cx cy k1 k2 p1 p2 k3')"
+        )
     events, repaired = load_events(root / "events.txt", sensor_size, sort=sort_events, cache=cache)
     if sensor_size is None:
         sensor_size = (int(events["x"].max()) + 1, int(events["y"].max()) + 1)
