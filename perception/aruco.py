@@ -1,0 +1,422 @@
+"""ArUco / AprilTag marker detection and pose estimation with the planar ambiguity resolved.
+
+Detection is OpenCV's ``cv2.aruco.ArucoDetector``; the pose of each marker comes from
+``cv2.solvePnPGeneric(..., SOLVEPNP_IPPE_SQUARE)``, which returns the two poses a planar square admits (the true one and
+its mirror about the line of sight). Both are kept. The one reported is the one with the lower reprojection error
+when that error is clearly lower (ratio below ``ArucoConfig.ambiguity_ratio``); otherwise, in a sequence, the one whose
+rotation is closer to the previous pose of the same id (state the detector holds; :meth:`ArucoDetector.reset` clears
+it), and only failing that the lower error.
+
+Frames: ``T_cam_marker`` maps marker coordinates to the OpenCV camera frame (x right, y down, z forward). The marker
+frame is OpenCV's ArUco one: origin at the centre, x to the right and y up on the printed face, z out of the face.
+Corners are in OpenCV's order: top-left, top-right, bottom-right, bottom-left of the printed marker.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from perception.camera import CameraModel
+
+# Every predefined dictionary by its OpenCV name (upper-case spellings; the AprilTag mixed-case aliases also resolve).
+DICTIONARIES: dict[str, int] = {
+    name: getattr(cv2.aruco, name)
+    for name in sorted(dir(cv2.aruco))
+    if name.startswith("DICT_") and name == name.upper()
+}
+_ALIASES = {name.upper(): name for name in DICTIONARIES}
+
+REFINEMENTS = {
+    "none": cv2.aruco.CORNER_REFINE_NONE,
+    "subpix": cv2.aruco.CORNER_REFINE_SUBPIX,
+    "contour": cv2.aruco.CORNER_REFINE_CONTOUR,
+    "apriltag": cv2.aruco.CORNER_REFINE_APRILTAG,
+}
+
+
+class ArucoError(ValueError):
+    """Invalid ArUco configuration or input (unknown dictionary, bad id, wrong image)."""
+
+
+def dictionary_id(name: str) -> int:
+    """OpenCV's constant for a predefined dictionary name such as ``DICT_4X4_50`` (case-insensitive)."""
+    key = _ALIASES.get(str(name).upper())
+    if key is None:
+        raise ArucoError(f"unknown ArUco dictionary '{name}'; valid names: {', '.join(DICTIONARIES)}")
+    return DICTIONARIES[key]
+
+
+def get_dictionary(name: str) -> cv2.aruco.Dictionary:
+    return cv2.aruco.getPredefinedDictionary(dictionary_id(name))
+
+
+def dictionary_size(name: str) -> int:
+    """Number of markers in a dictionary (valid ids are 0 .. size - 1)."""
+    return int(get_dictionary(name).bytesList.shape[0])
+
+
+def marker_bits(name: str) -> int:
+    """Bits per side of the marker's data grid (without the one-bit black border)."""
+    return int(get_dictionary(name).markerSize)
+
+
+def generate_marker(dictionary: str, marker_id: int, side_px: int, border_bits: int = 1) -> np.ndarray:
+    """The marker image (uint8, black border included, no quiet zone) of ``side_px`` x ``side_px`` pixels."""
+    d = get_dictionary(dictionary)
+    n = int(d.bytesList.shape[0])
+    if not 0 <= int(marker_id) < n:
+        raise ArucoError(f"marker id {marker_id} is outside {dictionary} (valid ids: 0..{n - 1})")
+    if side_px < d.markerSize + 2 * border_bits:
+        raise ArucoError(
+            f"side_px {side_px} is too small for {dictionary} (needs >= {d.markerSize + 2 * border_bits})"
+        )
+    return cv2.aruco.generateImageMarker(d, int(marker_id), int(side_px), borderBits=border_bits)
+
+
+def square_object_points(marker_size: float) -> np.ndarray:
+    """The marker's corners in its own frame, in the order SOLVEPNP_IPPE_SQUARE requires (= ArUco's TL TR BR BL)."""
+    h = marker_size / 2.0
+    return np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
+
+
+@dataclass(frozen=True)
+class ArucoConfig:
+    """Detector settings. Defaults: OpenCV's DetectorParameters unless stated."""
+
+    dictionary: str = "DICT_ARUCO_ORIGINAL"  # aruco_ros' default dictionary
+    marker_size: float | None = None  # metres, side of the black square; None: no pose
+    refinement: str = "subpix"  # corner refinement: none | subpix | contour | apriltag
+    subpix_window: int = 5  # OpenCV cornerRefinementWinSize
+    subpix_max_iterations: int = 30  # OpenCV cornerRefinementMaxIterations
+    subpix_min_accuracy: float = 0.01  # px; OpenCV's default 0.1 stops early, 0.01 costs little
+    # After OpenCV's refinement: fit a straight line to sub-pixel edge points of each side (in undistorted
+    # coordinates when a camera model is given) and intersect neighbours, as AprilTag's quad fit does (Olson 2011).
+    # cornerSubPix is biased at the convex corner of a square; see benchmarks/aruco_accuracy.py for the figures.
+    edge_refinement: bool = True
+    edge_iterations: int = 2
+    # Ambiguity: a lower/higher reprojection-error ratio below this trusts the lower error (IPPE, Collins & Bartoli
+    # 2014, pick by error when clearly lower); above it, the previous pose of the same id decides.
+    ambiguity_ratio: float = 0.6
+    # Previous pose kept per id for this long (seconds of the ``t`` passed to detect; when t is None, until reset()).
+    track_max_age: float = 1.0
+    # A previous pose only decides when one solution is within this rotation of it (degrees).
+    track_max_angle_deg: float = 30.0
+    # Plausibility filter (off by default): shortest side in pixels, largest deviation of a corner angle from 90 deg.
+    min_side_px: float = 0.0
+    max_skew_deg: float = 90.0
+    detect_inverted: bool = False  # OpenCV detectInvertedMarker
+
+    def __post_init__(self) -> None:
+        dictionary_id(self.dictionary)
+        if self.refinement not in REFINEMENTS:
+            raise ArucoError(
+                f"unknown corner refinement '{self.refinement}'; valid: {', '.join(REFINEMENTS)}"
+            )
+        if self.marker_size is not None and not self.marker_size > 0:
+            raise ArucoError(f"marker_size must be positive metres or None, got {self.marker_size}")
+        if not 0.0 < self.ambiguity_ratio <= 1.0:
+            raise ArucoError(f"ambiguity_ratio must be in (0, 1], got {self.ambiguity_ratio}")
+        if self.edge_iterations < 0:
+            raise ArucoError(f"edge_iterations must be >= 0, got {self.edge_iterations}")
+        if self.subpix_window < 1:
+            raise ArucoError(f"subpix_window must be >= 1, got {self.subpix_window}")
+
+
+@dataclass(frozen=True, eq=False)
+class PoseSolution:
+    """One pose of the marker: rotation vector, translation (metres) and the 4x4 camera-from-marker transform."""
+
+    rvec: np.ndarray
+    tvec: np.ndarray
+    T_cam_marker: np.ndarray
+    reprojection_error: float  # RMS over the 4 corners, pixels
+
+    @property
+    def distance(self) -> float:
+        return float(np.linalg.norm(self.tvec))
+
+
+@dataclass(frozen=True, eq=False)
+class MarkerDetection:
+    """One detected marker. Pose fields are None without a camera model or marker size."""
+
+    id: int
+    corners: np.ndarray  # 4 x 2 pixels, TL TR BR BL
+    t: float | None = None
+    rvec: np.ndarray | None = None
+    tvec: np.ndarray | None = None
+    T_cam_marker: np.ndarray | None = None
+    reprojection_error: float | None = None  # px, RMS, of the chosen solution
+    ambiguity_ratio: float | None = None  # chosen / other reprojection error: near 0 clear, near 1 ambiguous
+    alternatives: tuple[PoseSolution, ...] = ()  # the other IPPE solution(s)
+    choice: str | None = None  # how the solution was chosen: "error", "previous", "error-ambiguous"
+    area: float = 0.0  # px^2
+    min_side: float = 0.0  # px
+    skew_deg: float = 0.0  # largest deviation of a corner angle from 90 degrees
+
+    @property
+    def has_pose(self) -> bool:
+        return self.T_cam_marker is not None
+
+    @property
+    def center(self) -> np.ndarray:
+        return self.corners.mean(axis=0)
+
+    def to_dict(self) -> dict:
+        """Plain-value form (JSON-able)."""
+        out = {
+            "id": self.id,
+            "t": self.t,
+            "corners": self.corners.tolist(),
+            "area": self.area,
+            "min_side": self.min_side,
+            "skew_deg": self.skew_deg,
+        }
+        if self.has_pose:
+            out.update(
+                rvec=self.rvec.tolist(),
+                tvec=self.tvec.tolist(),
+                T_cam_marker=self.T_cam_marker.tolist(),
+                reprojection_error=self.reprojection_error,
+                ambiguity_ratio=self.ambiguity_ratio,
+                choice=self.choice,
+                alternatives=[
+                    {
+                        "rvec": a.rvec.tolist(),
+                        "tvec": a.tvec.tolist(),
+                        "reprojection_error": a.reprojection_error,
+                    }
+                    for a in self.alternatives
+                ],
+            )
+        return out
+
+
+def quad_shape(corners: np.ndarray) -> tuple[float, float, float]:
+    """(area px^2, shortest side px, largest |corner angle - 90| degrees) of a 4 x 2 quadrilateral."""
+    c = np.asarray(corners, dtype=np.float64)
+    x, y = c[:, 0], c[:, 1]
+    area = 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+    edges = np.roll(c, -1, axis=0) - c
+    sides = np.linalg.norm(edges, axis=1)
+    a, b = -np.roll(edges, 1, axis=0), edges  # at each corner: to the previous corner, to the next
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cosang = np.sum(a * b, axis=1) / (np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1))
+    ang = np.degrees(np.arccos(np.clip(np.nan_to_num(cosang, nan=1.0), -1.0, 1.0)))
+    return area, float(sides.min()), float(np.max(np.abs(ang - 90.0)))
+
+
+def rotation_angle_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
+    """Geodesic angle between two rotation matrices, degrees."""
+    c = (np.trace(Ra.T @ Rb) - 1.0) / 2.0
+    return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+
+
+def _edge_points(
+    g: np.ndarray, a: np.ndarray, b: np.ndarray, outward: np.ndarray, reach: float
+) -> np.ndarray:
+    """Sub-pixel points of the dark-to-light edge between corners a and b (the middle 70 % of the side): along the
+    outward normal, where the intensity profile crosses halfway between its inner and outer ends."""
+    step = 0.25
+    length = float(np.linalg.norm(b - a))
+    m = max(4, int(0.7 * length))
+    base = a + np.linspace(0.15, 0.85, m)[:, None] * (b - a)
+    offs = np.arange(-reach, reach + 1e-9, step)
+    pts = (base[:, None, :] + offs[None, :, None] * outward).astype(np.float32)
+    prof = cv2.remap(g, pts[..., 0], pts[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    lo, hi = prof[:, 0], prof[:, -1]
+    mid = 0.5 * (lo + hi)
+    above = prof >= mid[:, None]
+    j = np.clip(np.argmax(above, axis=1), 1, len(offs) - 1)
+    rows = np.arange(m)
+    p0, p1 = prof[rows, j - 1], prof[rows, j]
+    ok = (hi - lo > 10.0) & above[rows, j] & ~above[rows, j - 1]
+    frac = (mid - p0) / np.maximum(p1 - p0, 1e-6)
+    s = offs[j - 1] + np.clip(frac, 0.0, 1.0) * step
+    return (base + s[:, None] * outward)[ok]
+
+
+def _fit_line(pts: np.ndarray) -> np.ndarray | None:
+    """Homogeneous line (a, b, c), a^2 + b^2 = 1, by total least squares with one round of outlier rejection."""
+    for _ in range(2):
+        if len(pts) < 3:
+            return None
+        mu = pts.mean(axis=0)
+        normal = np.linalg.svd(pts - mu)[2][1]
+        res = (pts - mu) @ normal
+        scale = 1.4826 * np.median(np.abs(res))
+        keep = np.abs(res) <= 3.0 * scale + 1e-12
+        if keep.all():
+            break
+        pts = pts[keep]
+    return np.array([normal[0], normal[1], -normal @ mu])
+
+
+def refine_corners_by_edges(
+    gray: np.ndarray, corners: np.ndarray, bits: int, camera: CameraModel | None = None
+) -> np.ndarray:
+    """Corners as intersections of lines fitted to the four sides' sub-pixel edge points. With a camera model the
+    lines are fitted in undistorted normalised coordinates (sides are straight there). Returns the input corners
+    when the fit fails or moves a corner further than a module."""
+    g = gray if gray.dtype == np.float32 else gray.astype(np.float32)
+    c = np.asarray(corners, dtype=np.float64)
+    module = float(np.mean(np.linalg.norm(np.roll(c, -1, axis=0) - c, axis=1))) / bits
+    reach = float(np.clip(0.45 * module, 0.75, 3.0))  # stay within the one-module black border
+    centre = c.mean(axis=0)
+    lines = []
+    for i in range(4):
+        a, b = c[i], c[(i + 1) % 4]
+        d = (b - a) / max(float(np.linalg.norm(b - a)), 1e-9)
+        n = np.array([-d[1], d[0]])
+        if np.dot(n, 0.5 * (a + b) - centre) < 0:
+            n = -n
+        pts = _edge_points(g, a, b, n, reach)
+        if camera is not None and len(pts):
+            pts = cv2.undistortPoints(pts.reshape(-1, 1, 2), camera.K, camera.dist).reshape(-1, 2)
+        line = _fit_line(pts)
+        if line is None:
+            return c
+        lines.append(line)
+    out = np.empty((4, 2))
+    for i in range(4):
+        p = np.cross(lines[i - 1], lines[i])
+        if abs(p[2]) < 1e-12:
+            return c
+        out[i] = p[:2] / p[2]
+    if camera is not None:
+        out = camera.project(np.column_stack([out, np.ones(4)]))
+    if not np.all(np.isfinite(out)) or np.max(np.linalg.norm(out - c, axis=1)) > max(1.5, module):
+        return c
+    return out
+
+
+def _to_gray(image: np.ndarray) -> np.ndarray:
+    img = np.asarray(image)
+    if img.dtype != np.uint8:
+        raise ArucoError(f"detect: expected a uint8 image, got dtype {img.dtype}")
+    if img.ndim == 2:
+        return img
+    if img.ndim == 3 and img.shape[2] == 3:
+        return cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+    if img.ndim == 3 and img.shape[2] == 4:
+        return cv2.cvtColor(img, cv2.COLOR_BGRA2GRAY)
+    if img.ndim == 3 and img.shape[2] == 1:
+        return img[:, :, 0]
+    raise ArucoError(f"detect: expected a gray (H x W) or BGR (H x W x 3) image, got shape {img.shape}")
+
+
+class ArucoDetector:
+    """Detects markers of one dictionary; with a camera model and marker size, estimates their poses."""
+
+    def __init__(self, config: ArucoConfig = ArucoConfig(), camera: CameraModel | None = None) -> None:
+        self.config = config
+        self.camera = camera
+        params = cv2.aruco.DetectorParameters()
+        params.cornerRefinementMethod = REFINEMENTS[config.refinement]
+        params.cornerRefinementWinSize = int(config.subpix_window)
+        params.cornerRefinementMaxIterations = int(config.subpix_max_iterations)
+        params.cornerRefinementMinAccuracy = float(config.subpix_min_accuracy)
+        params.detectInvertedMarker = bool(config.detect_inverted)
+        self._detector = cv2.aruco.ArucoDetector(get_dictionary(config.dictionary), params)
+        self._bits = marker_bits(config.dictionary) + 2
+        self._object_points = (
+            square_object_points(config.marker_size) if config.marker_size is not None else None
+        )
+        self._previous: dict[int, tuple[float | None, np.ndarray]] = {}  # id -> (t, R_cam_marker)
+
+    @property
+    def can_estimate_pose(self) -> bool:
+        return self.camera is not None and self._object_points is not None
+
+    def reset(self) -> None:
+        """Forget the previous poses (start of a new sequence)."""
+        self._previous.clear()
+
+    def detect(self, image: np.ndarray, t: float | None = None) -> list[MarkerDetection]:
+        """Markers in a gray or BGR uint8 image, sorted by id; ``t`` (seconds) dates the per-id pose memory."""
+        gray = _to_gray(image)
+        cam = self.camera
+        if cam is not None and cam.size is not None and cam.size != (gray.shape[1], gray.shape[0]):
+            raise ArucoError(
+                f"detect: the image is {gray.shape[1]} x {gray.shape[0]} but the camera model is "
+                f"{cam.width} x {cam.height}"
+            )
+        corners_list, ids, _ = self._detector.detectMarkers(gray)
+        if ids is None or len(ids) == 0:
+            return []
+        out = []
+        for c, mid in sorted(zip(corners_list, ids.reshape(-1)), key=lambda p: int(p[1])):
+            corners = np.asarray(c, dtype=np.float64).reshape(4, 2)
+            if self.config.edge_refinement:
+                for _ in range(self.config.edge_iterations):
+                    corners = refine_corners_by_edges(gray, corners, self._bits, cam)
+            area, min_side, skew = quad_shape(corners)
+            if min_side < self.config.min_side_px or skew > self.config.max_skew_deg:
+                continue
+            det = MarkerDetection(int(mid), corners, t, area=area, min_side=min_side, skew_deg=skew)
+            if self.can_estimate_pose:
+                det = self._with_pose(det)
+            out.append(det)
+        return out
+
+    # ------------------------------------------------------------------------------------------------ pose
+
+    def _solutions(self, corners: np.ndarray) -> list[PoseSolution]:
+        cam = self.camera
+        n, rvecs, tvecs, errs = cv2.solvePnPGeneric(
+            self._object_points,
+            np.ascontiguousarray(corners.reshape(4, 1, 2)),
+            cam.K,
+            cam.dist,
+            flags=cv2.SOLVEPNP_IPPE_SQUARE,
+        )
+        sols = []
+        for i in range(int(n)):
+            rvec = np.asarray(rvecs[i], dtype=np.float64).reshape(3)
+            tvec = np.asarray(tvecs[i], dtype=np.float64).reshape(3)
+            T = np.eye(4)
+            T[:3, :3] = cv2.Rodrigues(rvec)[0]
+            T[:3, 3] = tvec
+            sols.append(PoseSolution(rvec, tvec, T, float(np.asarray(errs).reshape(-1)[i])))
+        return sorted(sols, key=lambda s: s.reprojection_error)
+
+    def _with_pose(self, det: MarkerDetection) -> MarkerDetection:
+        sols = self._solutions(det.corners)
+        if not sols:
+            return det
+        cfg = self.config
+        best = sols[0]
+        ratio = 0.0
+        if len(sols) > 1:
+            e0, e1 = sols[0].reprojection_error, sols[1].reprojection_error
+            ratio = float(e0 / e1) if e1 > 0 else 1.0
+        choice = "error"
+        if ratio >= cfg.ambiguity_ratio:
+            choice = "error-ambiguous"
+            prev = self._previous.get(det.id)
+            fresh = prev is not None and (
+                det.t is None or prev[0] is None or abs(det.t - prev[0]) <= cfg.track_max_age
+            )
+            if fresh:
+                angles = [rotation_angle_deg(prev[1], s.T_cam_marker[:3, :3]) for s in sols]
+                k = int(np.argmin(angles))
+                if angles[k] <= cfg.track_max_angle_deg:
+                    best, choice = sols[k], "previous"
+        self._previous[det.id] = (det.t, best.T_cam_marker[:3, :3].copy())
+        others = tuple(s for s in sols if s is not best)
+        other_err = others[0].reprojection_error if others else 0.0
+        amb = float(best.reprojection_error / other_err) if other_err > 0 else (1.0 if others else 0.0)
+        return dataclasses.replace(
+            det,
+            rvec=best.rvec,
+            tvec=best.tvec,
+            T_cam_marker=best.T_cam_marker,
+            reprojection_error=best.reprojection_error,
+            ambiguity_ratio=amb,
+            alternatives=others,
+            choice=choice,
+        )

@@ -1,0 +1,93 @@
+"""``eventbot-aruco``: detect ArUco markers in images, folders and videos; generate printable markers."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="eventbot-aruco", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+
+    d = sub.add_parser(
+        "detect", help="detect markers (and their poses, with a calibration) in images or videos"
+    )
+    d.add_argument("inputs", nargs="+", metavar="INPUT", help="images, folders of images, or videos")
+    d.add_argument("--dict", default="DICT_ARUCO_ORIGINAL", help="dictionary name, e.g. DICT_4X4_50")
+    d.add_argument("--marker-size", type=float, default=None, help="side of the black square, metres")
+    d.add_argument("--calib", default=None, help="OpenCV YAML/XML, ROS camera_info YAML or RPG calib.txt")
+    d.add_argument("--out", required=True, help="output folder")
+    d.add_argument("--refinement", default="subpix", choices=["none", "subpix", "contour", "apriltag"])
+    d.add_argument("--no-edge-refinement", action="store_true", help="keep OpenCV's corners as they are")
+    d.add_argument(
+        "--min-side", type=float, default=0.0, help="drop markers with a side shorter than this (px)"
+    )
+    d.add_argument(
+        "--max-skew", type=float, default=90.0, help="drop markers with a corner angle off 90 by more (deg)"
+    )
+    d.add_argument(
+        "--sequence", action="store_true", help="images are frames of one sequence (keep pose memory)"
+    )
+    d.add_argument("--no-annotate", action="store_true", help="write detections only, no annotated frames")
+
+    g = sub.add_parser("generate", help="write a printable marker (PNG at a stated DPI and a true-size PDF)")
+    g.add_argument("--dict", default="DICT_ARUCO_ORIGINAL", help="dictionary name, e.g. DICT_4X4_50")
+    g.add_argument("--id", type=int, required=True, help="marker id")
+    g.add_argument("--size-mm", type=float, required=True, help="side of the black square, millimetres")
+    g.add_argument("--out", required=True, help="output file (.png/.pdf are both written)")
+    g.add_argument("--dpi", type=int, default=600, help="PNG resolution (default 600)")
+    g.add_argument("--quiet-zone", type=float, default=2.0, help="white margin in modules (default 2)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "generate":
+            from perception.draw import write_printable_marker
+
+            res = write_printable_marker(
+                args.dict, args.id, args.size_mm, args.out, dpi=args.dpi, quiet_zone_modules=args.quiet_zone
+            )
+            print(
+                f"wrote {res.png} ({args.dpi} dpi) and {res.pdf} ({res.total_mm:.1f} mm square with quiet zone)"
+            )
+            return 0
+
+        from perception.aruco import ArucoConfig
+        from perception.camera import load_camera
+        from perception.draw import NO_POSE_NOTE, detect_media
+
+        config = ArucoConfig(
+            dictionary=args.dict,
+            marker_size=args.marker_size,
+            refinement=args.refinement,
+            edge_refinement=not args.no_edge_refinement,
+            min_side_px=args.min_side,
+            max_skew_deg=args.max_skew,
+        )
+        camera = load_camera(args.calib) if args.calib else None
+        if camera is None or args.marker_size is None:
+            print(f"note: {NO_POSE_NOTE}; detecting markers only", file=sys.stderr)
+        s = detect_media(
+            args.inputs,
+            config,
+            args.out,
+            camera,
+            annotate=not args.no_annotate,
+            sequence=args.sequence,
+            progress=True,
+        )
+        print(
+            f"{s.frames} frames from {s.sources} inputs: {s.detections} markers in {s.frames_with_markers} frames, "
+            f"ids {s.ids}; poses: {'yes' if s.pose else 'no'}; wrote {s.out_dir / 'detections.jsonl'}"
+        )
+        return 0
+    except ValueError as e:
+        print(f"eventbot-aruco: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,355 @@
+"""Drawing detected markers, running the detector over images, folders and videos, and printable markers.
+
+:func:`draw_detections` draws outlines, ids and axes (``cv2.drawFrameAxes``) on a copy of an image.
+:func:`detect_media` runs an :class:`~perception.aruco.ArucoDetector` over files and writes ``detections.jsonl``
+(one line per marker: source, frame, t, id, corners and, with a calibration, the pose), annotated images or videos and
+``summary.json``. :func:`write_printable_marker` writes a marker with its white quiet zone as a PNG (at a stated DPI)
+and a PDF page of the true physical size.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Iterator, Sequence
+from dataclasses import asdict
+from pathlib import Path
+from typing import NamedTuple
+
+import cv2
+import numpy as np
+
+from perception.aruco import ArucoConfig, ArucoDetector, MarkerDetection, generate_marker, marker_bits
+from perception.camera import CameraModel
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".pgm", ".ppm", ".pbm")
+VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg", ".wmv")
+NO_POSE_NOTE = "no calibration: a pose needs a camera calibration (--calib) and a marker size"
+
+
+class MediaError(ValueError):
+    """An input image or video is missing, unreadable or shorter than its header says."""
+
+
+# ------------------------------------------------------------------------------------------------------ drawing
+
+
+def draw_detections(
+    image: np.ndarray,
+    detections: Sequence[MarkerDetection],
+    camera: CameraModel | None = None,
+    axis_length: float | None = None,
+    note: str | None = None,
+) -> np.ndarray:
+    """A BGR copy of ``image`` with each marker's outline (first corner marked), id, distance and axes
+    (x red, y green, z blue; drawn when the detection has a pose and a camera and ``axis_length`` are given)."""
+    img = np.asarray(image)
+    out = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR) if img.ndim == 2 else img[:, :, :3].copy()
+    scale = max(1.0, max(out.shape[:2]) / 640.0)
+    thick = max(1, round(1.5 * scale))
+    for det in detections:
+        pts = det.corners.reshape(-1, 1, 2)
+        cv2.polylines(out, [np.round(pts).astype(np.int32)], True, (0, 255, 0), thick, cv2.LINE_AA)
+        c0 = tuple(int(round(v)) for v in det.corners[0])
+        cv2.circle(out, c0, max(2, round(3 * scale)), (0, 0, 255), -1, cv2.LINE_AA)
+        label = f"id {det.id}"
+        if det.has_pose:
+            label += f"  {np.linalg.norm(det.tvec):.2f} m"
+            if camera is not None and axis_length:
+                cv2.drawFrameAxes(out, camera.K, camera.dist, det.rvec, det.tvec, axis_length, thick)
+        org = (int(det.corners[:, 0].min()), int(det.corners[:, 1].min()) - round(6 * scale))
+        cv2.putText(out, label, org, cv2.FONT_HERSHEY_SIMPLEX, 0.5 * scale, (0, 0, 0), thick + 2, cv2.LINE_AA)
+        cv2.putText(out, label, org, cv2.FONT_HERSHEY_SIMPLEX, 0.5 * scale, (0, 255, 255), thick, cv2.LINE_AA)
+    if note:
+        org = (round(8 * scale), round(20 * scale))
+        cv2.putText(out, note, org, cv2.FONT_HERSHEY_SIMPLEX, 0.45 * scale, (0, 0, 0), thick + 2, cv2.LINE_AA)
+        cv2.putText(out, note, org, cv2.FONT_HERSHEY_SIMPLEX, 0.45 * scale, (0, 200, 255), thick, cv2.LINE_AA)
+    return out
+
+
+# ------------------------------------------------------------------------------------------------------- inputs
+
+
+def expand_inputs(inputs: Sequence[str | os.PathLike]) -> list[Path]:
+    """Files named directly (images or videos) and the images and videos in named folders (sorted, not recursive)."""
+    files: list[Path] = []
+    for raw in inputs:
+        p = Path(raw)
+        if p.is_dir():
+            inside = sorted(q for q in p.iterdir() if q.suffix.lower() in IMAGE_SUFFIXES + VIDEO_SUFFIXES)
+            if not inside:
+                raise MediaError(
+                    f"{p}: the folder holds no images or videos ({', '.join(IMAGE_SUFFIXES)} ...)"
+                )
+            files.extend(inside)
+        elif p.is_file():
+            if p.suffix.lower() not in IMAGE_SUFFIXES + VIDEO_SUFFIXES:
+                raise MediaError(
+                    f"{p}: not an image or video by its extension (images: {', '.join(IMAGE_SUFFIXES)}; "
+                    f"videos: {', '.join(VIDEO_SUFFIXES)})"
+                )
+            files.append(p)
+        else:
+            raise MediaError(f"{p}: no such file or folder")
+    if not files:
+        raise MediaError("no input files given")
+    return files
+
+
+def is_video(path: Path) -> bool:
+    return path.suffix.lower() in VIDEO_SUFFIXES
+
+
+def read_image(path: str | os.PathLike) -> np.ndarray:
+    """BGR uint8 image; MediaError if it cannot be decoded."""
+    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if img is None:
+        raise MediaError(f"{path}: cannot read the image (missing, empty, corrupt or unsupported format)")
+    return img
+
+
+class VideoInfo(NamedTuple):
+    frames: int  # announced by the container; 0 when unknown
+    fps: float  # 0 when unknown
+    width: int
+    height: int
+
+
+def video_info(path: str | os.PathLike) -> VideoInfo:
+    cap = cv2.VideoCapture(str(path))
+    try:
+        if not cap.isOpened():
+            raise MediaError(f"{path}: cannot open the video (corrupt or unsupported codec)")
+        return VideoInfo(
+            max(0, int(cap.get(cv2.CAP_PROP_FRAME_COUNT))),
+            max(0.0, float(cap.get(cv2.CAP_PROP_FPS))),
+            int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)),
+            int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)),
+        )
+    finally:
+        cap.release()
+
+
+def iter_video(path: str | os.PathLike) -> Iterator[tuple[int, float | None, np.ndarray]]:
+    """(index, t seconds from the frame rate, BGR frame); MediaError when the video ends before the frame count
+    its header announces (after yielding the frames it has)."""
+    info = video_info(path)
+    cap = cv2.VideoCapture(str(path))
+    try:
+        i = 0
+        while True:
+            ok, frame = cap.read()
+            if not ok:
+                break
+            yield i, (i / info.fps if info.fps > 0 else None), frame
+            i += 1
+    finally:
+        cap.release()
+    if i == 0:
+        raise MediaError(f"{path}: the video has no readable frame")
+    if info.frames and i < info.frames:
+        raise MediaError(
+            f"{path}: the video ended early, after {i} of the {info.frames} frames its header announces"
+        )
+
+
+# ------------------------------------------------------------------------------------------------------ running
+
+
+class DetectSummary(NamedTuple):
+    out_dir: Path
+    sources: int
+    frames: int
+    frames_with_markers: int
+    detections: int
+    ids: list[int]
+    pose: bool  # whether poses were estimated
+
+
+def _unique(path: Path, used: set[Path]) -> Path:
+    cand, k = path, 1
+    while cand in used:
+        cand = path.with_name(f"{path.stem}_{k}{path.suffix}")
+        k += 1
+    used.add(cand)
+    return cand
+
+
+def detect_media(
+    inputs: Sequence[str | os.PathLike],
+    config: ArucoConfig,
+    out_dir: str | os.PathLike,
+    camera: CameraModel | None = None,
+    *,
+    annotate: bool = True,
+    sequence: bool = False,
+    progress: bool = False,
+) -> DetectSummary:
+    """Detect markers in images, folders and videos; write ``detections.jsonl``, ``summary.json`` and annotated
+    frames (``annotated/<name>.png``, or ``annotated/<name>.mp4`` for a video) to ``out_dir``.
+
+    The pose memory of the detector is reset for each video and, unless ``sequence``, for each image (photos are
+    independent; frames of one sequence in a folder are not)."""
+    from tqdm import tqdm
+
+    files = expand_inputs(inputs)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    ann_dir = out / "annotated"
+    if annotate:
+        ann_dir.mkdir(exist_ok=True)
+    det = ArucoDetector(config, camera)
+    note = None if det.can_estimate_pose else NO_POSE_NOTE
+    axis = 0.5 * config.marker_size if config.marker_size else None
+    total = sum(video_info(f).frames if is_video(f) else 1 for f in files)
+    n_frames = n_marked = n_det = 0
+    ids: set[int] = set()
+    used: set[Path] = set()
+    bar = tqdm(total=total or None, disable=not progress, unit="frame", desc="aruco")
+
+    with open(out / "detections.jsonl", "w") as jf:
+
+        def handle(source: Path, index: int, t: float | None, frame: np.ndarray) -> np.ndarray:
+            nonlocal n_frames, n_marked, n_det
+            dets = det.detect(frame, t)
+            n_frames += 1
+            n_marked += bool(dets)
+            n_det += len(dets)
+            for d in dets:
+                ids.add(d.id)
+                jf.write(json.dumps({"source": str(source), "frame": index, **d.to_dict()}) + "\n")
+            bar.update(1)
+            return draw_detections(frame, dets, camera, axis, note) if annotate else frame
+
+        try:
+            for f in files:
+                if is_video(f):
+                    det.reset()
+                    writer = None
+                    try:
+                        for i, t, frame in iter_video(f):
+                            drawn = handle(f, i, t, frame)
+                            if annotate:
+                                if writer is None:
+                                    writer = _open_writer(
+                                        _unique(ann_dir / (f.stem + ".mp4"), used), f, drawn
+                                    )
+                                writer.write(drawn)
+                    finally:
+                        if writer is not None:
+                            writer.release()
+                else:
+                    if not sequence:
+                        det.reset()
+                    drawn = handle(f, 0, None, read_image(f))
+                    if annotate:
+                        cv2.imwrite(str(_unique(ann_dir / (f.stem + ".png"), used)), drawn)
+        finally:
+            bar.close()
+
+    summary = DetectSummary(out, len(files), n_frames, n_marked, n_det, sorted(ids), det.can_estimate_pose)
+    doc = {
+        "inputs": [str(f) for f in files],
+        "config": asdict(config),
+        "camera": camera.to_dict() if camera is not None else None,
+        "frames": n_frames,
+        "frames_with_markers": n_marked,
+        "detections": n_det,
+        "ids": sorted(ids),
+        "pose": det.can_estimate_pose,
+        "note": note,
+    }
+    (out / "summary.json").write_text(json.dumps(doc, indent=2) + "\n")
+    return summary
+
+
+def _open_writer(path: Path, source: Path, first: np.ndarray) -> cv2.VideoWriter:
+    fps = video_info(source).fps or 30.0
+    h, w = first.shape[:2]
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
+    if not writer.isOpened():
+        raise MediaError(f"{path}: cannot open a video writer (mp4v) for the annotated video")
+    return writer
+
+
+# ----------------------------------------------------------------------------------------------------- printing
+
+
+class PrintableMarker(NamedTuple):
+    png: Path
+    pdf: Path
+    marker_px: int  # side of the black square in the PNG
+    total_mm: float  # side of the printed square including the quiet zone
+
+
+def write_printable_marker(
+    dictionary: str,
+    marker_id: int,
+    size_mm: float,
+    out: str | os.PathLike,
+    *,
+    dpi: int = 600,
+    quiet_zone_modules: float = 2.0,
+) -> PrintableMarker:
+    """Write ``<out>.png`` (at ``dpi``, stored in the file) and ``<out>.pdf`` (page of the true physical size) of
+    a marker whose black square is ``size_mm`` wide, inside a white quiet zone of ``quiet_zone_modules`` modules
+    (the detector needs at least one white module around the border), with a caption below it in the PDF."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if not size_mm > 0:
+        raise ValueError(f"size_mm must be positive, got {size_mm}")
+    if not 50 <= dpi <= 4800:
+        raise ValueError(f"dpi must be in 50..4800, got {dpi}")
+    if quiet_zone_modules < 1:
+        raise ValueError(
+            f"quiet_zone_modules must be >= 1 (a white module around the border), got {quiet_zone_modules}"
+        )
+    base = Path(out)
+    if base.suffix.lower() in (".png", ".pdf"):
+        base = base.with_suffix("")
+    base.parent.mkdir(parents=True, exist_ok=True)
+    bits = marker_bits(dictionary) + 2
+    quiet_mm = quiet_zone_modules * size_mm / bits
+    total_mm = size_mm + 2 * quiet_mm
+    side_px = round(size_mm / 25.4 * dpi)
+    marker = generate_marker(dictionary, marker_id, side_px)
+    q = round(quiet_mm / 25.4 * dpi)
+    page = np.full((side_px + 2 * q, side_px + 2 * q), 255, np.uint8)
+    page[q : q + side_px, q : q + side_px] = marker
+
+    png, pdf = base.with_suffix(".png"), base.with_suffix(".pdf")
+    from PIL import Image  # matplotlib's own dependency
+
+    Image.fromarray(page).save(png, dpi=(dpi, dpi))
+
+    band_mm = 8.0
+    w_in, h_in = total_mm / 25.4, (total_mm + band_mm) / 25.4
+    fig = plt.figure(figsize=(w_in, h_in))
+    ax = fig.add_axes((0.0, band_mm / (total_mm + band_mm), 1.0, total_mm / (total_mm + band_mm)))
+    ax.imshow(
+        marker,
+        cmap="gray",
+        vmin=0,
+        vmax=255,
+        interpolation="none",
+        extent=(quiet_mm, quiet_mm + size_mm, quiet_mm, quiet_mm + size_mm),
+    )
+    ax.set_xlim(0, total_mm)
+    ax.set_ylim(0, total_mm)
+    ax.add_patch(plt.Rectangle((0, 0), total_mm, total_mm, fill=False, lw=0.3, ec="0.75"))
+    ax.set_axis_off()
+    fig.text(
+        0.5,
+        0.5 * band_mm / (total_mm + band_mm),
+        f"{dictionary} id {marker_id}  |  marker {size_mm:g} mm (black square)  |  print at 100 %",
+        ha="center",
+        va="center",
+        fontsize=min(7.0, 2.2 * w_in),
+        color="0.4",
+    )
+    fig.savefig(pdf, dpi=dpi)
+    plt.close(fig)
+    return PrintableMarker(png, pdf, side_px, total_mm)
