@@ -354,14 +354,18 @@ class ArucoDetector:
             if self.config.edge_refinement:
                 for _ in range(self.config.edge_iterations):
                     corners = refine_corners_by_edges(gray, corners, self._bits, cam)
-            area, min_side, skew = quad_shape(corners)
+            _, min_side, skew = quad_shape(corners)
             if min_side < self.config.min_side_px or skew > self.config.max_skew_deg:
                 continue
-            det = MarkerDetection(int(mid), corners, t, area=area, min_side=min_side, skew_deg=skew)
-            if self.can_estimate_pose:
-                det = self._with_pose(det)
-            out.append(det)
+            out.append(self.from_corners(int(mid), corners, t))
         return out
+
+    def from_corners(self, marker_id: int, corners: np.ndarray, t: float | None = None) -> MarkerDetection:
+        """A detection (with pose when possible) from given corners (4 x 2, TL TR BR BL); updates the pose memory."""
+        corners = np.asarray(corners, dtype=np.float64).reshape(4, 2)
+        area, min_side, skew = quad_shape(corners)
+        det = MarkerDetection(int(marker_id), corners, t, area=area, min_side=min_side, skew_deg=skew)
+        return self._with_pose(det) if self.can_estimate_pose else det
 
     # ------------------------------------------------------------------------------------------------ pose
 

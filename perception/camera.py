@@ -155,8 +155,9 @@ def load_opencv_calibration(path: str | os.PathLike) -> CameraModel:
         raise CameraError(f"{path}: calibration file not found")
     try:
         fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-    except cv2.error as e:
-        raise CameraError(f"{path}: not a readable OpenCV FileStorage file ({e.err.strip()})") from None
+    except (cv2.error, SystemError) as e:  # the binding wraps parse errors in SystemError
+        cause = e.__cause__ or e.__context__ or e
+        raise CameraError(f"{path}: not a readable OpenCV FileStorage file ({str(cause).strip()[:200]})") from None
     if not fs.isOpened():
         raise CameraError(f"{path}: not a readable OpenCV FileStorage file")
     try:

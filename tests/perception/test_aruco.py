@@ -1,0 +1,274 @@
+"""ArUco detection and pose on synthetic images of OpenCV-generated markers with known geometry."""
+
+import cv2
+import numpy as np
+import pytest
+
+from perception.aruco import (
+    DICTIONARIES,
+    ArucoConfig,
+    ArucoDetector,
+    ArucoError,
+    dictionary_id,
+    generate_marker,
+    marker_bits,
+    rotation_angle_deg,
+    square_object_points,
+)
+from perception.camera import CameraModel
+from perception.draw import render_marker_view
+
+W, H = 640, 480
+F = 240.0 / np.tan(np.radians(30.0))  # 60 deg vertical field of view, the simulator's camera
+K = np.array([[F, 0.0, (W - 1) / 2], [0.0, F, (H - 1) / 2], [0.0, 0.0, 1.0]])
+CAM = CameraModel(K, width=W, height=H)
+SIZE = 0.15
+FACING = np.diag([1.0, -1.0, -1.0])  # marker frame -> camera frame for an upright marker facing the camera
+
+
+def pose(dist, yaw_deg=0.0, pitch_deg=0.0, roll_deg=0.0, x=0.0, y=0.0):
+    """T_cam_marker: the marker at (x, y, dist), turned about its own axes."""
+    T = np.eye(4)
+    R_tilt = cv2.Rodrigues(np.radians([pitch_deg, yaw_deg, 0.0]))[0]
+    R_roll = cv2.Rodrigues(np.array([0.0, 0.0, np.radians(roll_deg)]))[0]
+    T[:3, :3] = R_tilt @ FACING @ R_roll
+    T[:3, 3] = [x, y, dist]
+    return T
+
+
+def true_corners(T, camera=CAM, size=SIZE):
+    obj = square_object_points(size)
+    return camera.project(obj @ T[:3, :3].T + T[:3, 3])
+
+
+def paste_warped(canvas, marker_img, Hm, quiet_px, ss=4):
+    """Warp a marker (with a white quiet zone) into the canvas by homography Hm (marker pixels -> image pixels),
+    area-averaged over ss x ss samples per pixel."""
+    tile = cv2.copyMakeBorder(
+        marker_img, quiet_px, quiet_px, quiet_px, quiet_px, cv2.BORDER_CONSTANT, value=255
+    )
+    shift = np.array([[1.0, 0.0, -quiet_px], [0.0, 1.0, -quiet_px], [0.0, 0.0, 1.0]])
+    up = np.array([[ss, 0.0, (ss - 1) / 2], [0.0, ss, (ss - 1) / 2], [0.0, 0.0, 1.0]])  # pixel -> sub-sample
+    Ht = up @ Hm @ shift
+    size = (canvas.shape[1] * ss, canvas.shape[0] * ss)
+    warped = cv2.warpPerspective(tile, Ht, size, flags=cv2.INTER_LINEAR).astype(np.float32)
+    mask = cv2.warpPerspective(np.ones(tile.shape, np.float32), Ht, size, flags=cv2.INTER_LINEAR)
+    hi = np.kron(canvas.astype(np.float32), np.ones((ss, ss), np.float32)) * (1 - mask) + warped * mask
+    return np.round(cv2.resize(hi, canvas.shape[::-1], interpolation=cv2.INTER_AREA)).astype(np.uint8)
+
+
+def random_homography(rng, centre, side_px):
+    """Marker pixels (n x n) -> a random projective quad of about side_px around centre."""
+    half = side_px / 2
+    dst = np.array([[-half, -half], [half, -half], [half, half], [-half, half]])
+    ang = rng.uniform(0, 2 * np.pi)
+    Rz = np.array([[np.cos(ang), -np.sin(ang)], [np.sin(ang), np.cos(ang)]])
+    dst = dst @ Rz.T + rng.normal(0, 0.12 * side_px, size=(4, 2)) + centre
+    return dst
+
+
+@pytest.mark.parametrize(
+    "dictionary", ["DICT_ARUCO_ORIGINAL", "DICT_4X4_50", "DICT_6X6_250", "DICT_APRILTAG_36h11"]
+)
+def test_homography_warped_markers_found_with_sub_half_pixel_corners(dictionary):
+    rng = np.random.default_rng(11)
+    n = 40 * (marker_bits(dictionary) + 2)  # marker image side, pixels
+    canvas = np.full((H, W), 120, np.uint8)
+    ids = [3, 17, 29, 41]
+    expected = {}
+    centres = [(160, 120), (480, 120), (160, 360), (480, 360)]
+    for mid, centre in zip(ids, centres):
+        dst = random_homography(rng, np.array(centre, float), rng.uniform(70, 130))
+        # outer corners of the black square in marker-image pixel coordinates (pixel centres at integers)
+        src = np.array([[-0.5, -0.5], [n - 0.5, -0.5], [n - 0.5, n - 0.5], [-0.5, n - 0.5]])
+        Hm = cv2.getPerspectiveTransform(src.astype(np.float32), dst.astype(np.float32))
+        canvas = paste_warped(canvas, generate_marker(dictionary, mid, n), Hm, quiet_px=n // 4)
+        expected[mid] = dst
+    dets = ArucoDetector(ArucoConfig(dictionary=dictionary)).detect(canvas)
+    assert [d.id for d in dets] == ids
+    for d in dets:
+        err = np.linalg.norm(d.corners - expected[d.id], axis=1)
+        assert err.max() < 0.5, (d.id, err)
+        assert d.tvec is None and d.T_cam_marker is None  # no camera: no pose
+
+
+@pytest.mark.parametrize(
+    "dist,yaw,pitch,roll,x,y",
+    [
+        (0.6, 0.0, 0.0, 0.0, 0.0, 0.0),
+        (0.8, 25.0, -10.0, 15.0, 0.10, -0.05),
+        (1.0, 40.0, 5.0, -30.0, -0.15, 0.05),
+        (1.5, -45.0, 10.0, 90.0, 0.20, 0.10),
+        (1.2, 10.0, 55.0, 180.0, 0.0, -0.10),
+        (2.0, 30.0, 0.0, 0.0, 0.30, 0.0),
+    ],
+)
+def test_pose_of_a_synthetic_view(dist, yaw, pitch, roll, x, y):
+    T = pose(dist, yaw, pitch, roll, x, y)
+    img = render_marker_view("DICT_ARUCO_ORIGINAL", 7, SIZE, K, T, W, H)
+    dets = ArucoDetector(ArucoConfig(marker_size=SIZE), CAM).detect(img)
+    assert [d.id for d in dets] == [7]
+    d = dets[0]
+    assert np.abs(d.corners - true_corners(T)).max() < 0.5
+    assert np.linalg.norm(d.tvec - T[:3, 3]) <= 0.01 * dist
+    assert rotation_angle_deg(d.T_cam_marker[:3, :3], T[:3, :3]) <= 2.0
+    np.testing.assert_allclose(d.T_cam_marker[:3, 3], d.tvec)
+    np.testing.assert_allclose(d.T_cam_marker[:3, :3], cv2.Rodrigues(d.rvec)[0], atol=1e-12)
+    assert len(d.alternatives) == 1 and d.reprojection_error < 0.5
+    # the marker's z axis (out of the printed face) points back towards the camera
+    assert d.T_cam_marker[:3, 2] @ d.tvec < 0
+
+
+def test_pose_with_lens_distortion():
+    dist = np.array([-0.25, 0.06, 0.001, -0.0015, 0.0])
+    w, h = 320, 240
+    k = np.array([[F / 2, 0.0, 161.3], [0.0, F / 2, 118.2], [0.0, 0.0, 1.0]])
+    cam = CameraModel(k, dist, w, h)
+    T = pose(0.5, 30.0, 0.0, 10.0, x=0.12, y=0.07)  # off-centre, where distortion is strongest
+    img = render_marker_view("DICT_4X4_50", 2, SIZE, k, T, w, h, dist=dist, supersample=2)
+    d = ArucoDetector(ArucoConfig("DICT_4X4_50", SIZE), cam).detect(img)[0]
+    assert np.abs(d.corners - true_corners(T, cam)).max() < 0.5
+    assert np.linalg.norm(d.tvec - T[:3, 3]) <= 0.01 * 0.5
+    assert rotation_angle_deg(d.T_cam_marker[:3, :3], T[:3, :3]) <= 2.0
+    # ignoring the distortion gives a clearly worse pose: the test can tell
+    d0 = ArucoDetector(ArucoConfig("DICT_4X4_50", SIZE), CameraModel(k, width=w, height=h)).detect(img)[0]
+    assert np.linalg.norm(d0.tvec - T[:3, 3]) > 2 * np.linalg.norm(d.tvec - T[:3, 3])
+
+
+def test_corner_order_follows_the_printed_marker():
+    T = pose(0.7, roll_deg=90.0)  # marker turned a quarter turn in the image
+    img = render_marker_view("DICT_ARUCO_ORIGINAL", 7, SIZE, K, T, W, H)
+    d = ArucoDetector(ArucoConfig()).detect(img)[0]
+    tc = true_corners(T)
+    assert np.abs(d.corners - tc).max() < 0.5
+    upright = ArucoDetector(ArucoConfig()).detect(
+        render_marker_view("DICT_ARUCO_ORIGINAL", 7, SIZE, K, pose(0.7), W, H)
+    )
+    c = upright[0].corners  # TL TR BR BL in the image when upright
+    assert c[0, 0] < c[1, 0] and c[0, 1] < c[3, 1] and c[2, 0] > c[3, 0] and c[2, 1] > c[1, 1]
+
+
+@pytest.mark.parametrize(
+    "marker_dict,detector_dict",
+    [
+        ("DICT_4X4_50", "DICT_ARUCO_ORIGINAL"),
+        ("DICT_ARUCO_ORIGINAL", "DICT_APRILTAG_36h11"),
+        ("DICT_6X6_250", "DICT_4X4_50"),
+        ("DICT_APRILTAG_36h11", "DICT_5X5_100"),
+    ],
+)
+def test_wrong_dictionary_finds_nothing(marker_dict, detector_dict):
+    img = render_marker_view(marker_dict, 1, SIZE, K, pose(0.6, 15.0), W, H)
+    assert [d.id for d in ArucoDetector(ArucoConfig(dictionary=marker_dict)).detect(img)] == [1]
+    assert ArucoDetector(ArucoConfig(dictionary=detector_dict)).detect(img) == []
+
+
+def test_dictionary_names():
+    assert dictionary_id("DICT_4X4_50") == cv2.aruco.DICT_4X4_50
+    assert dictionary_id("dict_apriltag_36h11") == cv2.aruco.DICT_APRILTAG_36h11
+    assert "DICT_ARUCO_ORIGINAL" in DICTIONARIES and "DICT_APRILTAG_16H5" in DICTIONARIES
+    with pytest.raises(
+        ArucoError, match=r"unknown ArUco dictionary 'DICT_9X9_1'.*DICT_4X4_50.*DICT_ARUCO_ORIGINAL"
+    ):
+        ArucoConfig(dictionary="DICT_9X9_1")
+
+
+def test_bad_inputs_give_clear_errors():
+    with pytest.raises(ArucoError, match="outside DICT_4X4_50"):
+        generate_marker("DICT_4X4_50", 50, 100)
+    with pytest.raises(ArucoError, match="refinement"):
+        ArucoConfig(refinement="magic")
+    with pytest.raises(ArucoError, match="marker_size"):
+        ArucoConfig(marker_size=0.0)
+    det = ArucoDetector(ArucoConfig(marker_size=SIZE), CAM)
+    with pytest.raises(ArucoError, match="uint8"):
+        det.detect(np.zeros((H, W), np.float32))
+    with pytest.raises(ArucoError, match="shape"):
+        det.detect(np.zeros((H, W, 2), np.uint8))
+    with pytest.raises(ArucoError, match="320 x 240 but the camera model is 640 x 480"):
+        det.detect(np.zeros((240, 320), np.uint8))
+
+
+def test_bgr_and_gray_give_the_same_detection():
+    img = render_marker_view("DICT_ARUCO_ORIGINAL", 9, SIZE, K, pose(1.0, 20.0), W, H)
+    det = ArucoDetector(ArucoConfig(marker_size=SIZE), CAM)
+    a = det.detect(img)[0]
+    b = det.detect(cv2.cvtColor(img, cv2.COLOR_GRAY2BGR))[0]
+    np.testing.assert_allclose(a.corners, b.corners, atol=1e-9)
+    np.testing.assert_allclose(a.tvec, b.tvec, atol=1e-9)
+
+
+def test_plausibility_filter():
+    img = render_marker_view("DICT_ARUCO_ORIGINAL", 4, SIZE, K, pose(1.0, 55.0), W, H)
+    d = ArucoDetector(ArucoConfig()).detect(img)
+    assert len(d) == 1
+    assert ArucoDetector(ArucoConfig(min_side_px=d[0].min_side + 1.0)).detect(img) == []
+    assert ArucoDetector(ArucoConfig(max_skew_deg=d[0].skew_deg - 0.5)).detect(img) == []
+    assert len(ArucoDetector(ArucoConfig(min_side_px=d[0].min_side - 1.0)).detect(img)) == 1
+
+
+def test_edge_refinement_improves_corners():
+    rng = np.random.default_rng(5)
+    errs = {True: [], False: []}
+    for _ in range(6):
+        T = pose(rng.uniform(1.0, 2.5), rng.uniform(-40, 40), rng.uniform(-20, 20), rng.uniform(0, 360))
+        img = render_marker_view("DICT_ARUCO_ORIGINAL", 7, SIZE, K, T, W, H)
+        for on in (True, False):
+            d = ArucoDetector(ArucoConfig(edge_refinement=on)).detect(img)[0]
+            errs[on].append(np.abs(d.corners - true_corners(T)).max())
+    assert np.mean(errs[True]) < 0.6 * np.mean(errs[False])
+
+
+def test_previous_pose_resolves_the_ambiguity():
+    """With every frame treated as ambiguous, the solution nearer the previous pose of the same id wins."""
+    T = pose(1.5, 12.0, 4.0)
+    corners = true_corners(T) + np.random.default_rng(0).normal(0.0, 0.02, (4, 2))
+    det = ArucoDetector(ArucoConfig(marker_size=SIZE, ambiguity_ratio=1e-9), CAM)
+    first = det.from_corners(7, corners, t=0.0)
+    assert first.choice == "error-ambiguous"
+    assert rotation_angle_deg(first.T_cam_marker[:3, :3], T[:3, :3]) < 1.0
+    mirror = first.alternatives[0].T_cam_marker
+    assert rotation_angle_deg(mirror[:3, :3], T[:3, :3]) > 10.0
+    det.reset()
+    det.from_corners(7, true_corners(mirror), t=0.0)  # remembers the mirrored pose
+    second = det.from_corners(7, corners, t=0.1)
+    assert second.choice == "previous"
+    assert rotation_angle_deg(second.T_cam_marker[:3, :3], mirror[:3, :3]) < 1.0
+    assert second.ambiguity_ratio > 1.0  # the chosen solution has the larger reprojection error
+    # another id has no memory; a stale memory is ignored
+    assert det.from_corners(8, corners, t=0.1).choice == "error-ambiguous"
+    det.from_corners(7, true_corners(mirror), t=0.2)
+    assert det.from_corners(7, corners, t=5.0).choice == "error-ambiguous"
+
+
+def test_clear_error_ratio_overrides_the_previous_pose():
+    T = pose(0.6, 40.0)  # close and oblique: one solution reprojects far worse
+    corners = true_corners(T)
+    det = ArucoDetector(ArucoConfig(marker_size=SIZE), CAM)
+    first = det.from_corners(7, corners, t=0.0)
+    assert first.choice == "error" and first.ambiguity_ratio < 0.6
+    mirror = first.alternatives[0].T_cam_marker
+    det.reset()
+    det.from_corners(7, true_corners(mirror), t=0.0)
+    again = det.from_corners(7, corners, t=0.1)
+    assert again.choice == "error"
+    assert rotation_angle_deg(again.T_cam_marker[:3, :3], T[:3, :3]) < 0.01
+
+
+def test_sequence_through_ambiguous_views_does_not_flip():
+    """A marker receding to 3.5 m while turning square-on, in noise: no frame of the sequence picks the mirrored
+    pose, and the previous pose decides where single frames are ambiguous."""
+    rng = np.random.default_rng(2)
+    det = ArucoDetector(ArucoConfig(marker_size=SIZE), CAM)
+    flips, choices = 0, []
+    for i, (yaw, dist) in enumerate(zip(np.linspace(20.0, 6.0, 16), np.linspace(1.0, 3.5, 16))):
+        T = pose(dist, yaw, 3.0, x=0.05)
+        img = render_marker_view("DICT_ARUCO_ORIGINAL", 7, SIZE, K, T, W, H)
+        img = np.clip(img + rng.normal(0, 2.0, img.shape), 0, 255).astype(np.uint8)
+        (d,) = det.detect(img, t=0.1 * i)
+        e = rotation_angle_deg(d.T_cam_marker[:3, :3], T[:3, :3])
+        e_alt = rotation_angle_deg(d.alternatives[0].T_cam_marker[:3, :3], T[:3, :3])
+        flips += e > e_alt + 5.0
+        choices.append(d.choice)
+    assert flips == 0
+    assert "previous" in choices and choices[0] == "error"
