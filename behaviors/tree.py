@@ -1,0 +1,119 @@
+"""The mission tree, in the spirit of the paper's Fig. 15.
+
+```
+Mission (Parallel, succeeds with Task)
+├── ToBlackboard          sensors -> SLAM -> map -> blackboard (always RUNNING)
+├── Detect_ArUco          detection on every new image, in parallel with everything (always RUNNING)
+└── Task_Timeout          sim-clock time budget
+    └── Task (Selector)
+        ├── Approach_Marker (Sequence)
+        │   ├── Marker_Known?
+        │   ├── Standoff_Goal
+        │   ├── Navigate_or_Recover (Selector): Navigate_To_Marker, Recover
+        │   └── Confirm_Arrival
+        └── Explore (Selector): Explore_Frontiers, Recover
+```
+Selectors and sequences have no memory: every tick re-checks ``Marker_Known?`` first, so a marker detected
+during exploration pre-empts exploring at the next tick.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import py_trees
+
+from behaviors.frontiers import FrontierConfig
+from behaviors.nodes import (
+    ComputeStandoffGoal,
+    Confirm,
+    DetectAruco,
+    DetectionConfig,
+    ExploreFrontiers,
+    MarkerKnown,
+    NavConfig,
+    NavigateToGoal,
+    Recover,
+    SensorsToBlackboard,
+    SimTimeout,
+)
+from behaviors.planning import ControllerConfig, PlannerConfig
+
+
+@dataclass(frozen=True)
+class TreeConfig:
+    target_id: int = 0
+    standoff: float = 0.5  # m in front of the marker
+    max_sim_time: float = 600.0  # s, time budget of the task
+    detection: DetectionConfig = field(default_factory=DetectionConfig)
+    frontier: FrontierConfig = field(default_factory=FrontierConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    explore_controller: ControllerConfig = field(default_factory=ControllerConfig)
+    approach_controller: ControllerConfig = field(default_factory=lambda: ControllerConfig(max_v=0.25))
+    nav: NavConfig = field(default_factory=NavConfig)
+
+
+def build_task(cfg: TreeConfig) -> py_trees.behaviour.Behaviour:
+    approach = py_trees.composites.Sequence(
+        "Approach_Marker",
+        memory=False,
+        children=[
+            MarkerKnown("Marker_Known?"),
+            ComputeStandoffGoal("Standoff_Goal", cfg.standoff),
+            py_trees.composites.Selector(
+                "Navigate_or_Recover",
+                memory=False,
+                children=[
+                    NavigateToGoal("Navigate_To_Marker", cfg.planner, cfg.approach_controller, cfg.nav),
+                    Recover("Recover_Approach"),
+                ],
+            ),
+            Confirm("Confirm_Arrival"),
+        ],
+    )
+    explore = py_trees.composites.Selector(
+        "Explore",
+        memory=False,
+        children=[
+            ExploreFrontiers("Explore_Frontiers", cfg.frontier, cfg.planner, cfg.explore_controller, cfg.nav),
+            Recover("Recover_Explore"),
+        ],
+    )
+    task = py_trees.composites.Selector("Task", memory=False, children=[approach, explore])
+    return SimTimeout("Task_Timeout", task, cfg.max_sim_time)
+
+
+def build_tree(cfg: TreeConfig | None = None) -> py_trees.behaviour.Behaviour:
+    """The root of the mission tree (configuration only; handles come with ``setup``)."""
+    cfg = cfg or TreeConfig()
+    task = build_task(cfg)
+    return py_trees.composites.Parallel(
+        "Mission",
+        policy=py_trees.common.ParallelPolicy.SuccessOnSelected(children=[task], synchronise=False),
+        children=[
+            SensorsToBlackboard("ToBlackboard"),
+            DetectAruco("Detect_ArUco", cfg.target_id, cfg.detection),
+            task,
+        ],
+    )
+
+
+def find(root: py_trees.behaviour.Behaviour, name: str) -> py_trees.behaviour.Behaviour:
+    for b in root.iterate():
+        if b.name == name:
+            return b
+    raise KeyError(f"no behaviour named {name!r} in the tree")
+
+
+def active_branch(root: py_trees.behaviour.Behaviour) -> str:
+    """Names of the running path under Task, e.g. 'Task > Explore > Explore_Frontiers'."""
+    try:
+        node = find(root, "Task")
+    except KeyError:
+        return ""
+    names = []
+    while node is not None and node.status == py_trees.common.Status.RUNNING:
+        names.append(node.name)
+        running = [c for c in getattr(node, "children", []) if c.status == py_trees.common.Status.RUNNING]
+        node = running[0] if running else None
+    return " > ".join(names)
