@@ -28,14 +28,16 @@ def projection_matrix(
 ) -> list[float]:
     """pybullet (column-major OpenGL) projection matrix that renders exactly as ``K`` projects.
 
-    The half-pixel terms map OpenGL's pixel-centre-at-(i + 0.5) onto OpenCV's pixel-centre-at-i."""
+    TinyRenderer samples pixel column i at window x = i and image row j at window y = height - 1 - j (integer pixel
+    centres, rows flipped), hence the principal-point terms below (measured: rendered blob centroids match the
+    projected ones to < 0.1 px; the textbook OpenGL (i + 0.5) terms put the image half a pixel off in x and y)."""
     fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
     if K[0, 1] != 0:
         raise ValueError(f"projection_matrix: skewed intrinsics are not supported (K[0,1] = {K[0, 1]})")
     P = np.array(
         [
-            [2 * fx / width, 0.0, 1.0 - 2.0 * (cx + 0.5) / width, 0.0],
-            [0.0, 2 * fy / height, 2.0 * (cy + 0.5) / height - 1.0, 0.0],
+            [2 * fx / width, 0.0, 1.0 - 2.0 * cx / width, 0.0],
+            [0.0, 2 * fy / height, 2.0 * (cy + 1.0) / height - 1.0, 0.0],
             [0.0, 0.0, -(far + near) / (far - near), -2.0 * far * near / (far - near)],
             [0.0, 0.0, -1.0, 0.0],
         ]
