@@ -1,0 +1,263 @@
+"""The simulated world: a pybullet scene built from a :class:`WorldSpec`, the robot, its sensors and the sim clock.
+
+``World.step(dt)`` advances physics at a fixed rate (240 Hz) and returns the sensor readings delivered during the
+step, in delivery-time order. Headless (pybullet DIRECT) unless ``gui=True``.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from sim.markers import MarkerInfo, add_marker_body, face_frame, write_marker_assets
+from sim.robot import Robot, RobotConfig
+from sim.sensors import (
+    Camera,
+    CameraConfig,
+    CameraImage,
+    Lidar,
+    LidarConfig,
+    LidarScan,
+    Odometry,
+    OdometryConfig,
+    WheelOdometry,
+    camera_profile,
+)
+from sim.world_random import random_world_spec
+from sim.world_spec import (
+    MarkerBox,
+    MarkerSpec,
+    WorldFileError,
+    WorldSpec,
+    load_world_spec,
+    spec_from_dict,
+    spec_to_dict,
+)
+
+__all__ = [
+    "World",
+    "WorldSpec",
+    "WorldFileError",
+    "load_world_spec",
+    "random_world_spec",
+    "spec_from_dict",
+    "spec_to_dict",
+    "MarkerInfo",
+    "CameraImage",
+    "LidarScan",
+    "Odometry",
+]
+
+PHYSICS_HZ = 240  # pybullet's default time step
+_MARKER_STANDOFF = 0.002  # m, the textured quad floats this far in front of its face (no depth fighting)
+_FLOOR_TILE = 1.0  # m, checkerboard floor: visual texture for the cameras
+_FLOOR_COLORS = ((0.62, 0.6, 0.56), (0.52, 0.5, 0.47))
+
+
+class World:
+    """A running simulation. Use :meth:`step` to advance it and :meth:`close` (or ``with``) to end it."""
+
+    def __init__(
+        self,
+        spec: WorldSpec,
+        seed: int = 0,
+        camera_profile: str = "sim",
+        gui: bool = False,
+        camera: CameraConfig | None = None,
+        lidar: LidarConfig | None = None,
+        odometry: OdometryConfig | None = None,
+        robot: RobotConfig | None = None,
+    ):
+        import pybullet as pb
+
+        self.spec = spec
+        self.seed = seed
+        self.rng = np.random.default_rng(seed)
+        self.camera_config = camera if camera is not None else _profile(camera_profile)
+        self.lidar_config = lidar or LidarConfig()
+        self.odometry_config = odometry or OdometryConfig()
+        self.physics_hz = PHYSICS_HZ
+        self._pb = pb
+        self._tmp = tempfile.TemporaryDirectory(prefix="eventbot-sim-")
+        self.client = pb.connect(pb.GUI if gui else pb.DIRECT)
+        self._closed = False
+        pb.resetSimulation(physicsClientId=self.client)
+        pb.setGravity(0, 0, -9.81, physicsClientId=self.client)
+        pb.setPhysicsEngineParameter(fixedTimeStep=1.0 / PHYSICS_HZ, physicsClientId=self.client)
+        if gui:
+            pb.configureDebugVisualizer(pb.COV_ENABLE_GUI, 0, physicsClientId=self.client)
+            xmin, ymin, xmax, ymax = spec.bounds
+            pb.resetDebugVisualizerCamera(
+                max(xmax - xmin, ymax - ymin),
+                0,
+                -70,
+                [(xmin + xmax) / 2, (ymin + ymax) / 2, 0],
+                physicsClientId=self.client,
+            )
+        self.bounds = spec.bounds
+        self._build_floor()
+        for w in spec.walls:
+            self._build_wall(w)
+        for o in spec.obstacles:
+            self._static(o.shape, o.x, o.y, o.yaw, o.size, o.color)
+        self.markers: list[MarkerInfo] = []
+        for b in spec.marker_boxes:
+            self._static("box", b.x, b.y, b.yaw, b.size, b.color)
+            for m in b.markers:
+                self.markers.append(self._build_marker(b, m))
+        self.start_pose = spec.robot_start
+        self.robot = Robot(self.client, Path(self._tmp.name), spec.robot_start, robot)
+        self.camera = Camera(self.camera_config, self.client, self.rng)
+        self.lidar = Lidar(self.lidar_config, self.client, self.rng)
+        self.odometry = WheelOdometry(
+            self.odometry_config,
+            self.robot.cfg.wheel_radius,
+            self.robot.cfg.wheel_separation,
+            spec.robot_start,
+            self.robot.wheel_angles(),
+            self.rng,
+        )
+        self._n = 0  # physics steps taken
+        self._t_target = 0.0
+
+    # ------------------------------------------------------------------------------------------------ clock
+    @property
+    def time(self) -> float:
+        """Sim time in seconds."""
+        return self._n / PHYSICS_HZ
+
+    def step(self, dt: float) -> list[CameraImage | LidarScan | Odometry]:
+        """Advance by ``dt`` seconds (rounded to whole physics steps, without drift); returns delivered readings."""
+        if not (math.isfinite(dt) and dt >= 0):
+            raise ValueError(f"World.step: dt must be a finite non-negative number of seconds, got {dt}")
+        if self._closed:
+            raise RuntimeError("World.step: the world is closed")
+        pb, client, h = self._pb, self.client, 1.0 / PHYSICS_HZ
+        self._t_target += dt
+        n_target = round(self._t_target * PHYSICS_HZ)
+        out: list = []
+        while self._n < n_target:
+            self.robot.update(h)
+            pb.stepSimulation(physicsClientId=client)
+            self._n += 1
+            t = self._n / PHYSICS_HZ
+            out += self.odometry.poll(t, self.robot.wheel_angles())
+            T = None
+            if self.lidar.is_due(t):
+                T = self.robot.T_world_base()
+                out += self.lidar.poll(t, T)
+            if self.camera.is_due(t) or self.camera.has_pending:
+                T = self.robot.T_world_base() if T is None else T
+                out += self.camera.poll(t, T)
+        out.sort(key=lambda r: r.t)
+        return out
+
+    # ------------------------------------------------------------------------------------------------ truth
+    def ground_truth_pose(self) -> tuple[float, float, float]:
+        """True (x, y, yaw) of the robot base, for evaluation only."""
+        return self.robot.pose()
+
+    def close(self) -> None:
+        if not self._closed:
+            self._pb.disconnect(physicsClientId=self.client)
+            self._tmp.cleanup()
+            self._closed = True
+
+    def __enter__(self) -> World:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:  # interpreter shutdown: pybullet may already be gone
+            pass
+
+    # ------------------------------------------------------------------------------------------------ building
+    def _body(self, col: int, vis: int, pos, yaw: float = 0.0) -> int:
+        pb = self._pb
+        body = pb.createMultiBody(
+            0, col, vis, list(pos), pb.getQuaternionFromEuler([0, 0, yaw]), physicsClientId=self.client
+        )
+        if vis == -1:  # pybullet would draw the collision shape: make it invisible (and free to render)
+            pb.changeVisualShape(body, -1, rgbaColor=[1, 1, 1, 0], physicsClientId=self.client)
+        return body
+
+    def _box_visual(self, half, color) -> int:
+        return self._pb.createVisualShape(
+            self._pb.GEOM_BOX, halfExtents=list(half), rgbaColor=[*color, 1.0], physicsClientId=self.client
+        )
+
+    def _build_floor(self) -> None:
+        pb, c = self._pb, self.client
+        xmin, ymin, xmax, ymax = self.bounds
+        x0, y0, x1, y1 = math.floor(xmin) - 1, math.floor(ymin) - 1, math.ceil(xmax) + 1, math.ceil(ymax) + 1
+        col = pb.createCollisionShape(
+            pb.GEOM_BOX, halfExtents=[(x1 - x0) / 2, (y1 - y0) / 2, 0.05], physicsClientId=c
+        )
+        floor = self._body(col, -1, [(x0 + x1) / 2, (y0 + y1) / 2, -0.05])
+        pb.changeDynamics(floor, -1, lateralFriction=1.0, physicsClientId=c)
+        self.floor = floor
+        s = _FLOOR_TILE
+        vis = [self._box_visual([s / 2, s / 2, 0.001], color) for color in _FLOOR_COLORS]
+        for i in range(math.ceil((x1 - x0) / s)):
+            for j in range(math.ceil((y1 - y0) / s)):
+                self._body(-1, vis[(i + j) % 2], [x0 + (i + 0.5) * s, y0 + (j + 0.5) * s, -0.001])
+
+    def _build_wall(self, w) -> None:
+        pb, c = self._pb, self.client
+        (ax, ay), (bx, by) = w.start, w.end
+        ux, uy = (bx - ax) / w.length, (by - ay) / w.length
+        yaw = math.atan2(uy, ux)
+        for a, b in w.solid_spans():
+            # solid ends of the wall reach half a thickness further, so that walls meeting at a corner close it
+            a -= w.thickness / 2 if a <= 1e-9 else 0.0
+            b += w.thickness / 2 if b >= w.length - 1e-9 else 0.0
+            mid = (a + b) / 2
+            half = [(b - a) / 2, w.thickness / 2, w.height / 2]
+            col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=c)
+            self._body(
+                col, self._box_visual(half, w.color), [ax + ux * mid, ay + uy * mid, w.height / 2], yaw
+            )
+
+    def _static(self, shape: str, x: float, y: float, yaw: float, size, color) -> int:
+        pb, c = self._pb, self.client
+        if shape == "box":
+            half = [s / 2 for s in size]
+            col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=c)
+            vis = self._box_visual(half, color)
+        else:
+            r, h = size[0] / 2, size[2]
+            col = pb.createCollisionShape(pb.GEOM_CYLINDER, radius=r, height=h, physicsClientId=c)
+            vis = pb.createVisualShape(
+                pb.GEOM_CYLINDER, radius=r, length=h, rgbaColor=[*color, 1.0], physicsClientId=c
+            )
+        return self._body(col, vis, [x, y, size[2] / 2], yaw)
+
+    def _build_marker(self, box: MarkerBox, m: MarkerSpec) -> MarkerInfo:
+        T = marker_pose(box, m)
+        obj, png, half = write_marker_assets(Path(self._tmp.name), m.dictionary, m.id, m.side, m.quiet_zone)
+        add_marker_body(self.client, T, obj, png, half)
+        return MarkerInfo(m.dictionary, m.id, m.side, T)
+
+
+def marker_pose(box: MarkerBox, m: MarkerSpec) -> np.ndarray:
+    """T_world_marker of a marker on a box face (at the textured quad, just in front of the face)."""
+    normals = {"+x": (1.0, 0.0), "-x": (-1.0, 0.0), "+y": (0.0, 1.0), "-y": (0.0, -1.0)}
+    nx, ny = normals[m.face]
+    half_depth = box.size[0] / 2 if m.face in ("+x", "-x") else box.size[1] / 2
+    c, s = math.cos(box.yaw), math.sin(box.yaw)
+    n_world = np.array([c * nx - s * ny, s * nx + c * ny, 0.0])
+    x_axis = np.cross([0.0, 0.0, 1.0], n_world)
+    h = box.size[2] / 2 if m.height is None else m.height
+    centre = np.array([box.x, box.y, h]) + n_world * (half_depth + _MARKER_STANDOFF) + x_axis * m.offset
+    return face_frame(n_world, centre)
+
+
+def _profile(name: str) -> CameraConfig:
+    return camera_profile(name)
