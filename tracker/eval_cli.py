@@ -1,0 +1,58 @@
+"""``eventbot-track eval TRACKS --gt GT --out FILE.json``: score feature tracks against ground truth.
+
+TRACKS and GT are ``id t x y`` files (GT may also be a dataset folder holding ``gt_tracks.txt``). Writes the metrics
+JSON (te_5, age_5, inliers, expected_age, age_mu, per-threshold curves, per-track rows) and, with ``--plots DIR``,
+``errors.png`` and ``age_vs_threshold.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="eventbot-track eval", description=__doc__.splitlines()[0])
+    p.add_argument("tracks", help="estimated tracks file (id t x y)")
+    p.add_argument("--gt", required=True, help="ground-truth tracks file, or a folder with gt_tracks.txt")
+    p.add_argument("--out", required=True, help="metrics JSON to write")
+    p.add_argument("--radius", type=float, default=4.0, help="association radius in px (default 4)")
+    p.add_argument("--plots", default=None, help="folder for errors.png and age_vs_threshold.png")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.radius <= 0:
+        parser.error(f"--radius must be positive, got {args.radius}")
+    from tracker.io import DatasetError
+    from tracker.metrics import MetricsError, evaluate_tracks, plot_age_vs_threshold, plot_errors
+    from tracker.tracks import read_tracks
+
+    gt_path = Path(args.gt)
+    if gt_path.is_dir():
+        gt_path = gt_path / "gt_tracks.txt"
+    try:
+        result = evaluate_tracks(read_tracks(args.tracks), read_tracks(gt_path), radius=args.radius)
+    except (DatasetError, MetricsError) as exc:
+        print(f"eventbot-track eval: error: {exc}")
+        return 2
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    result.to_json(out)
+    if args.plots:
+        d = Path(args.plots)
+        d.mkdir(parents=True, exist_ok=True)
+        plot_errors(result, d / "errors.png")
+        plot_age_vs_threshold(result, d / "age_vs_threshold.png")
+    s = result.summary()
+    print(
+        f"{s['n_matched']} of {s['n_estimated']} tracks matched ({s['n_gt']} gt): te_5 {s.get('te_5', float('nan')):.3f} px, "
+        f"age_5 {s.get('age_5', float('nan')):.3f}, expected_age {s['expected_age']:.3f}, inliers {s['inliers']:.3f} -> {out}"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
