@@ -172,7 +172,8 @@ class DetectAruco(_Node):
         self.config = config or DetectionConfig()
         self.estimator = MarkerEstimator(self.config)
         self.frames: list = []  # (image, detections) of frames with the target, for overlays
-        self.max_frames = 200
+        self.max_frames = 24  # the first half kept, the second half a rolling window of the latest
+        self.n_target_frames = 0
         self.n_images = 0
         self.detector = None
         self.detector_factory = None
@@ -191,8 +192,8 @@ class DetectAruco(_Node):
                 self.detector = self.detector_factory(img)
             dets = self.detector.detect(img.rgb, t=img.stamp)
             mine = [d for d in dets if int(d.id) == self.target_id]
-            if mine and len(self.frames) < self.max_frames:
-                self.frames.append((img, dets))
+            if mine:
+                self._keep_frame(img, dets)
             for det in mine:
                 obs = self._observe(img, det)
                 if obs is not None:
@@ -203,7 +204,17 @@ class DetectAruco(_Node):
             self.feedback_message = f"marker {self.target_id} at {np.round(est.position, 3)} ({est.n} obs)"
         return Status.RUNNING
 
+    def _keep_frame(self, img, dets) -> None:
+        self.n_target_frames += 1
+        half = self.max_frames // 2
+        if len(self.frames) < self.max_frames:
+            self.frames.append((img, dets))
+        else:
+            self.frames[half:] = self.frames[half + 1 :] + [(img, dets)]
+
     def _observe(self, img, det) -> MarkerObservation | None:
+        if det.T_cam_marker is None:
+            return None
         T_cam_marker = np.asarray(det.T_cam_marker, dtype=np.float64)
         dist = float(np.linalg.norm(T_cam_marker[:3, 3]))
         err = float(getattr(det, "reprojection_error", 0.0) or 0.0)

@@ -159,7 +159,8 @@ class OccupancyGrid:
             raise MapError(f"angles {angles.shape} and ranges {ranges.shape} must be equal 1-D arrays")
         x, y, yaw = (float(v) for v in sensor_pose)
         hit = np.isfinite(ranges) & (ranges < range_max) & (ranges >= range_min)
-        valid = hit | ~np.isfinite(ranges) | (ranges >= range_max)
+        # +inf / >= range_max: nothing within range (clear free space); -inf or < range_min: too close, skipped
+        valid = hit | (ranges >= range_max)
         r = np.where(hit, ranges, min(self.config.max_free_range, range_max))[valid]
         a = angles[valid] + yaw
         ends = np.stack([x + r * np.cos(a), y + r * np.sin(a)], axis=1)

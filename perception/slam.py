@@ -170,9 +170,11 @@ class ScanMatchingSlam:
         grid: OccupancyGrid | None = None,
         initial_pose=(0.0, 0.0, 0.0),
     ):
+        """``initial_pose``: the map-frame pose at the first odometry reading; None: the map frame is the
+        odometry frame."""
         self.config = config or SlamConfig()
         self.grid = grid
-        self.initial_pose = np.asarray(initial_pose, dtype=np.float64)
+        self.initial_pose = None if initial_pose is None else np.asarray(initial_pose, dtype=np.float64)
         self.T_map_odom: np.ndarray | None = None
         self.keyframes: list[Keyframe] = []
         self.history: list[SlamUpdate] = []
@@ -189,7 +191,10 @@ class ScanMatchingSlam:
         self._odom_t.append(float(t))
         self._odom.append(np.asarray(pose, dtype=np.float64))
         if self.T_map_odom is None:
-            self.T_map_odom = se2_compose(self.initial_pose, se2_inverse(self._odom[-1]))
+            if self.initial_pose is None:
+                self.T_map_odom = np.zeros(3)
+            else:
+                self.T_map_odom = se2_compose(self.initial_pose, se2_inverse(self._odom[-1]))
 
     def odom_at(self, t: float) -> np.ndarray:
         if not self._odom_t:
@@ -213,7 +218,7 @@ class ScanMatchingSlam:
     def pose(self) -> np.ndarray:
         """Latest map-frame pose of the base."""
         if not self._odom:
-            return self.initial_pose.copy()
+            return np.zeros(3) if self.initial_pose is None else self.initial_pose.copy()
         return se2_compose(self.T_map_odom, self._odom[-1])
 
     # --- scans -----------------------------------------------------------------------------------------------
