@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.markers import MarkerInfo, add_marker_body, face_frame, write_marker_assets
+from sim.markers import MarkerInfo, add_marker_body, write_marker_assets
 from sim.robot import Robot, RobotConfig
 from sim.sensors import (
     Camera,
@@ -33,6 +33,7 @@ from sim.world_spec import (
     WorldFileError,
     WorldSpec,
     load_world_spec,
+    marker_pose,
     spec_from_dict,
     spec_to_dict,
 )
@@ -52,7 +53,6 @@ __all__ = [
 ]
 
 PHYSICS_HZ = 240  # pybullet's default time step
-_MARKER_STANDOFF = 0.002  # m, the textured quad floats this far in front of its face (no depth fighting)
 _FLOOR_TILE = 1.0  # m, checkerboard floor: visual texture for the cameras
 _FLOOR_COLORS = ((0.62, 0.6, 0.56), (0.52, 0.5, 0.47))
 
@@ -244,19 +244,6 @@ class World:
         obj, png, half = write_marker_assets(Path(self._tmp.name), m.dictionary, m.id, m.side, m.quiet_zone)
         add_marker_body(self.client, T, obj, png, half)
         return MarkerInfo(m.dictionary, m.id, m.side, T)
-
-
-def marker_pose(box: MarkerBox, m: MarkerSpec) -> np.ndarray:
-    """T_world_marker of a marker on a box face (at the textured quad, just in front of the face)."""
-    normals = {"+x": (1.0, 0.0), "-x": (-1.0, 0.0), "+y": (0.0, 1.0), "-y": (0.0, -1.0)}
-    nx, ny = normals[m.face]
-    half_depth = box.size[0] / 2 if m.face in ("+x", "-x") else box.size[1] / 2
-    c, s = math.cos(box.yaw), math.sin(box.yaw)
-    n_world = np.array([c * nx - s * ny, s * nx + c * ny, 0.0])
-    x_axis = np.cross([0.0, 0.0, 1.0], n_world)
-    h = box.size[2] / 2 if m.height is None else m.height
-    centre = np.array([box.x, box.y, h]) + n_world * (half_depth + _MARKER_STANDOFF) + x_axis * m.offset
-    return face_frame(n_world, centre)
 
 
 def _profile(name: str) -> CameraConfig:

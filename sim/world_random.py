@@ -1,9 +1,337 @@
-"""Seeded random apartment-like worlds (placeholder: the default world)."""
+"""Seeded random apartment-like worlds, and a check that a world can be solved.
+
+The floor plan is a binary space partition of a rectangle into rooms; every partition wall gets one doorway, so
+every room is reachable, and later walls keep clear of earlier doorways. Obstacles are boxes and cylinders placed
+away from doorways, the start and the marker. A box with an ArUco marker stands against a wall of the room farthest
+from the start room, its marker facing into the room. :func:`check_solvable` verifies the result on a grid.
+"""
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
 
-def random_world_spec(seed: int = 0):
-    from sim.world_spec import load_world_spec
+import numpy as np
 
-    return load_world_spec("default")
+from sim.world_spec import Door, MarkerBox, MarkerSpec, Obstacle, Room, Wall, WorldSpec, marker_pose
+
+
+@dataclass(frozen=True)
+class RandomWorldConfig:
+    size_range: tuple[float, float] = (6.0, 8.5)  # m, side lengths of the apartment
+    rooms_range: tuple[int, int] = (3, 5)  # number of rooms, inclusive
+    min_room: float = 2.2  # m, smallest room side
+    door_width_range: tuple[float, float] = (0.9, 1.1)  # m, doorways (>= 0.8 m needed)
+    door_margin: float = 0.35  # m, doorway edge to a wall end or a joining wall
+    obstacles_per_room: tuple[int, int] = (1, 3)
+    dictionaries: tuple[str, ...] = ("DICT_4X4_50", "DICT_ARUCO_ORIGINAL")
+    marker_side_range: tuple[float, float] = (0.15, 0.2)  # m
+    marker_height_range: tuple[float, float] = (0.2, 0.3)  # m, centre above the floor; the camera is at 0.3 m
+    wall_height: float = 2.0
+    robot_radius: float = 0.178  # Kobuki
+    free_in_front: float = 0.5  # m, free space in front of the marker face
+
+
+class Solvability(NamedTuple):
+    ok: bool
+    problems: tuple[str, ...]
+
+
+# ---------------------------------------------------------------------------------------------------- generator
+def random_world_spec(seed: int = 0, cfg: RandomWorldConfig | None = None) -> WorldSpec:
+    """A random apartment-like world; the same seed gives the same world, and it is always solvable."""
+    cfg = cfg or RandomWorldConfig()
+    rng = np.random.default_rng(seed)
+    W = round(float(rng.uniform(*cfg.size_range)), 1)
+    H = round(float(rng.uniform(*cfg.size_range)), 1)
+    walls, rooms = _floor_plan(rng, cfg, W, H)
+    graph = _room_graph(rooms, walls)
+    start_room = int(rng.integers(len(rooms)))
+    far = _farthest(graph, start_room)
+    rs = rooms[start_room].rect
+    start = (
+        round(float(rng.uniform(rs[0] + 0.6, rs[2] - 0.6)), 2),
+        round(float(rng.uniform(rs[1] + 0.6, rs[3] - 0.6)), 2),
+        round(float(rng.uniform(-math.pi, math.pi)), 3),
+    )
+    for _ in range(50):
+        box = _marker_box(rng, cfg, rooms[far].rect, walls)
+        if box is not None:
+            break
+    else:  # pragma: no cover - a room of >= 2.2 m always has a free wall stretch
+        raise RuntimeError(f"random_world_spec(seed={seed}): could not place the marker box")
+    for attempt in range(30):
+        n_obs = 0 if attempt == 29 else None
+        obstacles = _obstacles(rng, cfg, rooms, walls, start, box, n_obs)
+        spec = WorldSpec(
+            name=f"random-{seed}",
+            walls=tuple(walls),
+            obstacles=tuple(obstacles),
+            marker_boxes=(box,),
+            rooms=tuple(rooms),
+            robot_start=start,
+            source=f"random_world_spec(seed={seed})",
+        )
+        if check_solvable(spec, cfg.robot_radius, cfg.free_in_front).ok:
+            return spec
+    report = check_solvable(spec, cfg.robot_radius, cfg.free_in_front)
+    raise RuntimeError(f"random_world_spec(seed={seed}) is not solvable: {'; '.join(report.problems)}")
+
+
+def _floor_plan(rng, cfg: RandomWorldConfig, W: float, H: float):
+    outer = 0.15
+    walls = [
+        Wall((0.0, 0.0), (W, 0.0), outer, cfg.wall_height),
+        Wall((W, 0.0), (W, H), outer, cfg.wall_height),
+        Wall((W, H), (0.0, H), outer, cfg.wall_height),
+        Wall((0.0, H), (0.0, 0.0), outer, cfg.wall_height),
+    ]
+    doors: list[tuple[str, float, float, float]] = []  # (axis of the wall "x"/"y", fixed coordinate, lo, hi)
+    leaves = [(0.0, 0.0, W, H)]
+    target = int(rng.integers(cfg.rooms_range[0], cfg.rooms_range[1] + 1))
+    while len(leaves) < target:
+        order = sorted(range(len(leaves)), key=lambda i: -_area(leaves[i]))
+        for i in order:
+            split = _try_split(rng, cfg, leaves[i], doors)
+            if split is not None:
+                wall, door, a, b = split
+                walls.append(wall)
+                doors.append(door)
+                leaves[i : i + 1] = [a, b]
+                break
+        else:
+            break
+    rooms = [Room(f"room{k}", r) for k, r in enumerate(leaves)]
+    return walls, rooms
+
+
+def _area(r) -> float:
+    return (r[2] - r[0]) * (r[3] - r[1])
+
+
+def _blocked(pos: float, axis: str, fixed: float, doors, margin: float) -> bool:
+    """Would a wall end at ``pos`` on a wall along ``axis`` at ``fixed`` cut into a doorway?"""
+    return any(
+        a == axis and abs(f - fixed) < 1e-6 and lo - margin < pos < hi + margin for a, f, lo, hi in doors
+    )
+
+
+def _try_split(rng, cfg: RandomWorldConfig, r, doors):
+    x0, y0, x1, y1 = r
+    w, h = x1 - x0, y1 - y0
+    axes = [ax for ax, n in (("x", w), ("y", h)) if n >= 2 * cfg.min_room]
+    if not axes:
+        return None
+    # split across the longer side more often: rooms stay compact
+    ax = axes[0] if len(axes) == 1 else ("x" if rng.random() < w / (w + h) else "y")
+    lo, hi = (x0, x1) if ax == "x" else (y0, y1)
+    for _ in range(20):
+        c = round(float(rng.uniform(lo + cfg.min_room, hi - cfg.min_room)), 2)
+        # the new wall is perpendicular to ``ax``; its ends touch the walls along the other axis
+        other = "y" if ax == "x" else "x"
+        ends = (y0, y1) if ax == "x" else (x0, x1)
+        if any(_blocked(c, other, e, doors, cfg.door_margin) for e in ends):
+            continue
+        length = ends[1] - ends[0]
+        dw = round(float(rng.uniform(*cfg.door_width_range)), 2)
+        at = round(float(rng.uniform(cfg.door_margin + dw / 2, length - cfg.door_margin - dw / 2)), 2)
+        if ax == "x":  # vertical wall x = c
+            wall = Wall((c, y0), (c, y1), 0.1, cfg.wall_height, (Door(at, dw),))
+            door = ("y", c, y0 + at - dw / 2, y0 + at + dw / 2)
+            a, b = (x0, y0, c, y1), (c, y0, x1, y1)
+        else:  # horizontal wall y = c
+            wall = Wall((x0, c), (x1, c), 0.1, cfg.wall_height, (Door(at, dw),))
+            door = ("x", c, x0 + at - dw / 2, x0 + at + dw / 2)
+            a, b = (x0, y0, x1, c), (x0, c, x1, y1)
+        return wall, door, a, b
+    return None
+
+
+def _room_graph(rooms: list[Room], walls: list[Wall]) -> dict[int, set[int]]:
+    """Rooms joined by a doorway (a doorway's two sides lie in the two rooms)."""
+    g: dict[int, set[int]] = {i: set() for i in range(len(rooms))}
+
+    def room_of(p) -> int | None:
+        for i, r in enumerate(rooms):
+            if r.rect[0] < p[0] < r.rect[2] and r.rect[1] < p[1] < r.rect[3]:
+                return i
+        return None
+
+    for w in walls:
+        ux, uy = (w.end[0] - w.start[0]) / w.length, (w.end[1] - w.start[1]) / w.length
+        for d in w.doors:
+            px, py = w.start[0] + ux * d.at, w.start[1] + uy * d.at
+            a, b = room_of((px - uy * 0.3, py + ux * 0.3)), room_of((px + uy * 0.3, py - ux * 0.3))
+            if a is not None and b is not None:
+                g[a].add(b)
+                g[b].add(a)
+    return g
+
+
+def _farthest(g: dict[int, set[int]], start: int) -> int:
+    dist, frontier = {start: 0}, [start]
+    while frontier:
+        nxt = []
+        for u in frontier:
+            for v in sorted(g[u]):
+                if v not in dist:
+                    dist[v] = dist[u] + 1
+                    nxt.append(v)
+        frontier = nxt
+    if len(dist) == 1:
+        return start
+    return max(sorted(dist), key=lambda k: dist[k])
+
+
+def _door_points(walls: list[Wall]) -> list[tuple[float, float]]:
+    pts = []
+    for w in walls:
+        ux, uy = (w.end[0] - w.start[0]) / w.length, (w.end[1] - w.start[1]) / w.length
+        pts += [(w.start[0] + ux * d.at, w.start[1] + uy * d.at) for d in w.doors]
+    return pts
+
+
+def _marker_box(rng, cfg: RandomWorldConfig, rect, walls: list[Wall]) -> MarkerBox | None:
+    x0, y0, x1, y1 = rect
+    side = round(float(rng.uniform(*cfg.marker_side_range)), 3)
+    quiet = round(side / 6, 3)
+    height = round(float(rng.uniform(*cfg.marker_height_range)), 3)
+    bw = round(max(0.4, side + 2 * quiet + 0.08), 2)
+    bh = round(max(0.45, height + side / 2 + quiet + 0.05), 2)
+    depth = round(float(rng.uniform(0.3, 0.45)), 2)
+    k = int(rng.integers(4))  # against which side of the room: 0 bottom, 1 right, 2 top, 3 left
+    gap = 0.05 + 0.05  # half an interior wall plus a little air
+    if k in (0, 2):
+        x = float(rng.uniform(x0 + bw / 2 + 0.2, x1 - bw / 2 - 0.2))
+        y = y0 + gap + depth / 2 if k == 0 else y1 - gap - depth / 2
+        yaw = math.pi / 2 if k == 0 else -math.pi / 2
+    else:
+        y = float(rng.uniform(y0 + bw / 2 + 0.2, y1 - bw / 2 - 0.2))
+        x = x1 - gap - depth / 2 if k == 1 else x0 + gap + depth / 2
+        yaw = math.pi if k == 1 else 0.0
+    if any(math.dist((x, y), p) < 1.2 for p in _door_points(walls)):
+        return None
+    dictionary = cfg.dictionaries[int(rng.integers(len(cfg.dictionaries)))]
+    marker = MarkerSpec(dictionary, int(rng.integers(50)), side, "+x", height, 0.0, quiet)
+    color = tuple(round(float(c), 2) for c in rng.uniform(0.4, 0.8, 3))
+    return MarkerBox(round(x, 3), round(y, 3), yaw, (depth, bw, bh), color, (marker,))
+
+
+def _obstacles(rng, cfg, rooms, walls, start, box: MarkerBox, n_override: int | None) -> list[Obstacle]:
+    keep_out = [(p, 1.0) for p in _door_points(walls)]
+    keep_out.append(((start[0], start[1]), 0.9))
+    front = _marker_front(box, box.markers[0], cfg.free_in_front)
+    keep_out.append((front, 1.0))
+    keep_out.append(((box.x, box.y), 0.8))
+    out: list[Obstacle] = []
+    for room in rooms:
+        x0, y0, x1, y1 = room.rect
+        n = int(rng.integers(cfg.obstacles_per_room[0], cfg.obstacles_per_room[1] + 1))
+        if n_override is not None:
+            n = n_override
+        for _ in range(n):
+            for _try in range(20):
+                if rng.random() < 0.6:
+                    size = (round(float(rng.uniform(0.3, 1.2)), 2), round(float(rng.uniform(0.3, 0.8)), 2))
+                    size = (*size, round(float(rng.uniform(0.35, 1.2)), 2))
+                    shape = "box"
+                else:
+                    r = round(float(rng.uniform(0.12, 0.35)), 2)
+                    size, shape = (2 * r, 2 * r, round(float(rng.uniform(0.35, 1.0)), 2)), "cylinder"
+                rad = math.hypot(size[0], size[1]) / 2
+                x = float(rng.uniform(x0 + rad + 0.1, x1 - rad - 0.1)) if x1 - x0 > 2 * rad + 0.2 else None
+                y = float(rng.uniform(y0 + rad + 0.1, y1 - rad - 0.1)) if y1 - y0 > 2 * rad + 0.2 else None
+                if x is None or y is None:
+                    continue
+                if any(math.dist((x, y), p) < r_keep + rad for p, r_keep in keep_out):
+                    continue
+                if any(math.dist((x, y), (o.x, o.y)) < rad + math.hypot(*o.size[:2]) / 2 + 0.1 for o in out):
+                    continue
+                yaw = round(float(rng.uniform(-math.pi, math.pi)), 3) if shape == "box" else 0.0
+                color = tuple(round(float(c), 2) for c in rng.uniform(0.25, 0.85, 3))
+                out.append(Obstacle(shape, round(x, 3), round(y, 3), yaw, size, color))
+                break
+    return out
+
+
+def _marker_front(box: MarkerBox, m: MarkerSpec, distance: float) -> tuple[float, float]:
+    T = marker_pose(box, m)
+    p = T[:3, 3] + T[:3, 2] * distance
+    return float(p[0]), float(p[1])
+
+
+# ---------------------------------------------------------------------------------------------------- checking
+def occupancy(spec: WorldSpec, inflate: float = 0.0, resolution: float = 0.05):
+    """Boolean grid (rows y, cols x) of cells within ``inflate`` of any solid; returns (grid, origin xy)."""
+    xmin, ymin, xmax, ymax = spec.bounds
+    nx, ny = int(math.ceil((xmax - xmin) / resolution)), int(math.ceil((ymax - ymin) / resolution))
+    xs = xmin + (np.arange(nx) + 0.5) * resolution
+    ys = ymin + (np.arange(ny) + 0.5) * resolution
+    X, Y = np.meshgrid(xs, ys)
+    occ = np.zeros((ny, nx), dtype=bool)
+
+    def rect(cx, cy, hx, hy, yaw):
+        c, s = math.cos(yaw), math.sin(yaw)
+        dx, dy = X - cx, Y - cy
+        lx, ly = np.abs(c * dx + s * dy) - hx, np.abs(-s * dx + c * dy) - hy
+        d = np.hypot(np.maximum(lx, 0), np.maximum(ly, 0))
+        occ[(d <= inflate) & True] = True
+
+    for w in spec.walls:
+        ux, uy = (w.end[0] - w.start[0]) / w.length, (w.end[1] - w.start[1]) / w.length
+        yaw = math.atan2(uy, ux)
+        for a, b in w.solid_spans():
+            a -= w.thickness / 2 if a <= 1e-9 else 0.0
+            b += w.thickness / 2 if b >= w.length - 1e-9 else 0.0
+            m = (a + b) / 2
+            rect(w.start[0] + ux * m, w.start[1] + uy * m, (b - a) / 2, w.thickness / 2, yaw)
+    for o in spec.obstacles:
+        if o.shape == "cylinder":
+            occ[np.hypot(X - o.x, Y - o.y) <= o.size[0] / 2 + inflate] = True
+        else:
+            rect(o.x, o.y, o.size[0] / 2, o.size[1] / 2, o.yaw)
+    for b in spec.marker_boxes:
+        rect(b.x, b.y, b.size[0] / 2, b.size[1] / 2, b.yaw)
+    return occ, (xmin, ymin)
+
+
+def check_solvable(
+    spec: WorldSpec, robot_radius: float = 0.178, free_in_front: float = 0.5, resolution: float = 0.05
+) -> Solvability:
+    """Can the robot (a disc) reach every room and a pose ``free_in_front`` m in front of every marker?"""
+    from scipy import ndimage
+
+    problems = []
+    cspace, (x0, y0) = occupancy(spec, robot_radius + 0.02, resolution)
+    solid, _ = occupancy(spec, 0.0, resolution)
+
+    def cell(x, y):
+        return int((y - y0) / resolution), int((x - x0) / resolution)
+
+    labels, _ = ndimage.label(~cspace)
+    sr, sc = cell(*spec.robot_start[:2])
+    if not (0 <= sr < labels.shape[0] and 0 <= sc < labels.shape[1]) or cspace[sr, sc]:
+        return Solvability(False, ("the robot's start pose collides with an obstacle or wall",))
+    reach = labels == labels[sr, sc]
+    for room in spec.rooms:
+        x_a, y_a, x_b, y_b = room.rect
+        (ra, ca), (rb, cb) = cell(x_a, y_a), cell(x_b, y_b)
+        if not reach[max(ra, 0) : rb + 1, max(ca, 0) : cb + 1].any():
+            problems.append(f"room {room.name} is not reachable")
+    for box in spec.marker_boxes:
+        for m in box.markers:
+            T = marker_pose(box, m)
+            centre, normal = T[:3, 3], T[:3, 2]
+            steps = np.linspace(0.05, free_in_front, 10)
+            for s in steps:
+                p = centre + normal * s
+                r, c = cell(p[0], p[1])
+                if solid[r, c]:
+                    problems.append(f"marker {m.id}: something stands within {free_in_front} m of its face")
+                    break
+            p = centre + normal * (free_in_front + robot_radius)
+            r, c = cell(p[0], p[1])
+            if not (0 <= r < reach.shape[0] and 0 <= c < reach.shape[1]) or not reach[r, c]:
+                problems.append(f"marker {m.id}: the robot cannot reach {free_in_front} m in front of it")
+    return Solvability(not problems, tuple(problems))

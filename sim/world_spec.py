@@ -12,10 +12,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from sim.markers import DICTIONARIES, dictionary_size
+import numpy as np
+
+from sim.markers import DICTIONARIES, dictionary_size, face_frame
 
 WORLDS_DIR = Path(__file__).with_name("worlds")
 FACES = ("+x", "-x", "+y", "-y")
+MARKER_STANDOFF = 0.002  # m, the textured quad floats this far in front of its face (no depth fighting)
 
 
 class WorldFileError(ValueError):
@@ -420,3 +423,16 @@ def spec_to_dict(spec: WorldSpec) -> dict:
         for b in spec.marker_boxes
     ]
     return d
+
+
+def marker_pose(box: MarkerBox, m: MarkerSpec) -> np.ndarray:
+    """T_world_marker of a marker on a box face (at the textured quad, just in front of the face)."""
+    normals = {"+x": (1.0, 0.0), "-x": (-1.0, 0.0), "+y": (0.0, 1.0), "-y": (0.0, -1.0)}
+    nx, ny = normals[m.face]
+    half_depth = box.size[0] / 2 if m.face in ("+x", "-x") else box.size[1] / 2
+    c, s = math.cos(box.yaw), math.sin(box.yaw)
+    n_world = np.array([c * nx - s * ny, s * nx + c * ny, 0.0])
+    x_axis = np.cross([0.0, 0.0, 1.0], n_world)
+    h = box.size[2] / 2 if m.height is None else m.height
+    centre = np.array([box.x, box.y, h]) + n_world * (half_depth + MARKER_STANDOFF) + x_axis * m.offset
+    return face_frame(n_world, centre)
