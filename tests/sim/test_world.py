@@ -1,0 +1,213 @@
+"""Worlds: YAML loading and its errors, the default world, random worlds, rendered ArUco markers."""
+
+import dataclasses
+import math
+
+import cv2
+import numpy as np
+import pytest
+import yaml
+
+from sim import camera as cam
+from sim.markers import aruco_dictionary
+from sim.sensors import CameraConfig, CameraImage, LidarConfig
+from sim.world import World, WorldFileError, load_world_spec, random_world_spec, spec_from_dict, spec_to_dict
+from sim.world_random import check_solvable
+from sim.world_spec import MarkerBox, MarkerSpec, Wall, WorldSpec
+
+QUIET_LIDAR = LidarConfig(beams=8, rate_hz=0.01)
+
+
+def detect(rgb, dictionary):
+    params = cv2.aruco.DetectorParameters()
+    params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+    det = cv2.aruco.ArucoDetector(aruco_dictionary(dictionary), params)
+    corners, ids, _ = det.detectMarkers(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY))
+    return {} if ids is None else {int(i): c.reshape(4, 2) for i, c in zip(ids.ravel(), corners)}
+
+
+# ---------------------------------------------------------------------------------------------------- markers
+@pytest.mark.parametrize(
+    ("dictionary", "marker_id", "box_yaw_deg", "face"),
+    [
+        ("DICT_ARUCO_ORIGINAL", 13, 180.0, "+x"),
+        ("DICT_4X4_50", 42, 30.0, "-y"),
+        ("DICT_4X4_50", 3, -90.0, "+y"),
+    ],
+)
+def test_rendered_marker_is_detected_with_its_id_and_corner_order(dictionary, marker_id, box_yaw_deg, face):
+    m = MarkerSpec(dictionary, marker_id, side=0.18, face=face, height=0.3, quiet_zone=0.03)
+    box = MarkerBox(0.0, 0.0, math.radians(box_yaw_deg), (0.4, 0.4, 0.5), markers=(m,))
+    spec = WorldSpec("marker", marker_boxes=(box,), robot_start=(-3.0, -3.0, 0.0))
+    with World(spec, camera=CameraConfig(width=320, height=240), lidar=QUIET_LIDAR) as world:
+        info = world.markers[0]
+        assert (info.dictionary, info.id, info.size) == (dictionary, marker_id, 0.18)
+        T_wm = info.T_world_marker
+        assert np.allclose(T_wm[:3, 1], [0, 0, 1])  # marker y is up
+        # view the face from 1.2 m, a little from the side and from above the marker centre
+        eye = T_wm[:3, 3] + 1.2 * T_wm[:3, 2] + 0.3 * T_wm[:3, 0] + np.array([0, 0, 0.1])
+        T_world_cam = cam.look_at(eye, T_wm[:3, 3])
+        K = world.camera.K
+        rgb = cam.render(world.client, T_world_cam, K, 320, 240).rgb
+    found = detect(rgb, dictionary)
+    assert list(found) == [marker_id]
+    expected, _ = cam.project(K, T_world_cam, info.corners_world())  # TL, TR, BR, BL
+    assert np.abs(found[marker_id] - expected).max() < 1.5
+
+
+def test_marker_on_a_face_that_is_too_small_is_rejected():
+    doc = _minimal()
+    doc["marker_boxes"] = [
+        {"pose": [1, 1], "size": [0.3, 0.3, 0.5], "markers": [{"id": 1, "side": 0.3, "face": "+x"}]}
+    ]
+    with pytest.raises(WorldFileError, match=r"marker_boxes\[0\]\.markers\[0\]\.side"):
+        spec_from_dict(doc, "box.yaml")
+
+
+# ---------------------------------------------------------------------------------------------------- default
+def test_default_world_is_an_apartment_with_one_hidden_marker():
+    spec = load_world_spec("default")
+    xmin, ymin, xmax, ymax = spec.bounds
+    assert 6.0 <= xmax - xmin <= 8.5 and 6.0 <= ymax - ymin <= 8.5
+    assert len(spec.rooms) >= 3
+    assert check_solvable(spec).ok
+    cfg = CameraConfig(width=320, height=240, rate_hz=10.0)
+    with World(spec, camera=cfg, lidar=QUIET_LIDAR) as world:
+        [m] = world.markers
+        assert m.dictionary in ("DICT_ARUCO_ORIGINAL", "DICT_4X4_50")
+        assert 0.15 <= m.size <= 0.2 and 0.2 <= m.T_world_marker[2, 3] <= 0.3
+        world.robot.cmd_vel(0.0, 1.0)  # look all around from the start: the marker is out of sight
+        seen = set()
+        for _ in range(7):
+            for img in (r for r in world.step(1.0) if isinstance(r, CameraImage)):
+                seen |= set(detect(img.rgb, m.dictionary))
+        assert world.time == pytest.approx(7.0)
+    assert m.id not in seen
+
+
+def test_marker_of_the_default_world_is_seen_from_its_room():
+    spec = load_world_spec("default")
+    [box] = spec.marker_boxes
+    start = (box.x, box.y - 1.5, math.pi / 2)  # in the study, facing the marker
+    spec = dataclasses.replace(spec, robot_start=start)
+    cfg = CameraConfig(width=320, height=240, rate_hz=10.0)
+    with World(spec, camera=cfg, lidar=QUIET_LIDAR) as world:
+        img = next(r for r in world.step(0.1) if isinstance(r, CameraImage))
+        m = world.markers[0]
+    found = detect(img.rgb, m.dictionary)
+    assert list(found) == [m.id]
+    expected, _ = cam.project(img.K, img.T_world_cam, m.corners_world())
+    assert np.abs(found[m.id] - expected).max() < 1.5
+
+
+# ---------------------------------------------------------------------------------------------------- files
+def _minimal():
+    return {
+        "name": "t",
+        "robot": {"start": [1.0, 1.0], "yaw_deg": 90},
+        "walls": [{"from": [0, 0], "to": [4, 0], "doors": [{"at": 2.0, "width": 0.9}]}],
+        "obstacles": [{"shape": "cylinder", "pose": [3, 2], "radius": 0.2, "height": 0.5}],
+    }
+
+
+def test_world_file_round_trips(tmp_path):
+    path = tmp_path / "w.yaml"
+    path.write_text(yaml.safe_dump(_minimal()))
+    spec = load_world_spec(path)
+    assert spec.robot_start == pytest.approx((1.0, 1.0, math.pi / 2))
+    assert spec.walls[0].solid_spans() == [(0.0, 1.55), (2.45, 4.0)]
+    assert spec_from_dict(spec_to_dict(spec), "again") == spec
+    default = load_world_spec("default")
+    assert spec_from_dict(spec_to_dict(default)) == default
+
+
+@pytest.mark.parametrize(
+    ("edit", "key", "what"),
+    [
+        (lambda d: d["robot"].pop("start"), "robot.start", "missing"),
+        (lambda d: d["walls"][0].update(thickness=-0.1), r"walls\[0\]\.thickness", "positive"),
+        (lambda d: d["walls"][0].update(hight=2.0), r"walls\[0\]\.hight", "unknown key"),
+        (lambda d: d["walls"][0]["doors"][0].update(at=3.9), r"walls\[0\]\.doors\[0\]\.at", "does not fit"),
+        (lambda d: d["obstacles"][0].update(shape="cone"), r"obstacles\[0\]\.shape", "box"),
+        (lambda d: d["obstacles"][0].update(pose=[1]), r"obstacles\[0\]\.pose", "2 numbers"),
+        (lambda d: d.update(walls={"from": 1}), "walls", "list"),
+        (
+            lambda d: d.update(
+                marker_boxes=[{"pose": [2, 2], "markers": [{"id": 3, "dictionary": "DICT_9X9"}]}]
+            ),
+            r"marker_boxes\[0\]\.markers\[0\]\.dictionary",
+            "unknown ArUco dictionary",
+        ),
+        (
+            lambda d: d.update(marker_boxes=[{"pose": [2, 2], "markers": [{"id": 50}]}]),
+            r"marker_boxes\[0\]\.markers\[0\]\.id",
+            "outside DICT_4X4_50",
+        ),
+        (
+            lambda d: d.update(bounds=[0, 0, 4, 4], robot={"start": [5.0, 1.0]}),
+            "robot",
+            "outside the world bounds",
+        ),
+        (lambda d: d.update(bounds=[0, 0, -4, 4]), "bounds", "xmin < xmax"),
+    ],
+)
+def test_malformed_world_file_names_the_file_and_key(tmp_path, edit, key, what):
+    doc = _minimal()
+    edit(doc)
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    with pytest.raises(WorldFileError, match=rf"bad\.yaml: {key}: .*{what}"):
+        load_world_spec(path)
+
+
+def test_unreadable_world_files(tmp_path):
+    bad = tmp_path / "broken.yaml"
+    bad.write_text("walls: [\n")
+    with pytest.raises(WorldFileError, match="broken.yaml: not valid YAML"):
+        load_world_spec(bad)
+    with pytest.raises(WorldFileError, match="no world named 'nowhere'"):
+        load_world_spec("nowhere")
+    with pytest.raises(WorldFileError, match="top level: expected a mapping"):
+        spec_from_dict([1, 2], "list.yaml")
+
+
+# ---------------------------------------------------------------------------------------------------- random
+def test_random_worlds_are_seeded_and_solvable():
+    specs = [random_world_spec(seed) for seed in range(12)]
+    assert random_world_spec(5) == specs[5]
+    assert len({spec_to_dict(s)["walls"].__repr__() for s in specs}) == len(specs)
+    for s in specs:
+        assert check_solvable(s).ok, s.name
+        assert len(s.rooms) >= 3
+        assert all(d.width >= 0.8 for w in s.walls for d in w.doors)
+        [box] = s.marker_boxes
+        [m] = box.markers
+        assert m.dictionary in ("DICT_ARUCO_ORIGINAL", "DICT_4X4_50")
+        assert 0.15 <= m.side <= 0.2 and 0.2 <= m.height <= 0.3
+
+
+def test_solvability_check_finds_a_closed_room():
+    spec = random_world_spec(0)
+    closed = tuple(dataclasses.replace(w, doors=()) for w in spec.walls)
+    report = check_solvable(dataclasses.replace(spec, walls=closed))
+    assert not report.ok
+    assert any("not reachable" in p or "cannot reach" in p for p in report.problems)
+
+
+def test_random_world_builds_and_its_lidar_sees_walls():
+    spec = random_world_spec(2)
+    with World(spec, camera=CameraConfig(width=32, height=24, rate_hz=0.01)) as world:
+        scan = next(r for r in world.step(0.2) if hasattr(r, "ranges"))
+        assert len(world.markers) == 1
+        assert world.bounds == spec.bounds
+    assert np.isfinite(scan.ranges).mean() > 0.9  # closed apartment: almost every beam hits a wall
+
+
+def test_step_keeps_time_without_drift_and_rejects_bad_dt():
+    spec = WorldSpec("empty", walls=(Wall((2, -1), (2, 1)),), robot_start=(0, 0, 0))
+    with World(spec, camera=CameraConfig(width=16, height=12, rate_hz=0.01), lidar=QUIET_LIDAR) as world:
+        for _ in range(30):
+            world.step(1 / 30)
+        assert world.time == pytest.approx(1.0, abs=1e-12)
+        with pytest.raises(ValueError, match="dt"):
+            world.step(-0.1)
