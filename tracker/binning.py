@@ -1,0 +1,96 @@
+"""Event binning (§3.1): events grouped by count or by duration into binary frames, 255 where any event fired."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from tracker.config import BinningConfig
+
+
+class EventFrame(NamedTuple):
+    image: np.ndarray  # H x W uint8, 255 where an event fired (either polarity)
+    t_start: float
+    t_end: float
+    t: float  # the time given to this frame's tracks (BinningConfig.timestamp)
+    n_events: int
+    index: int  # running number of the frame
+
+
+def event_image(events: np.ndarray, sensor_size: tuple[int, int]) -> np.ndarray:
+    """Binary frame (H x W uint8): 255 at every pixel where an event fired, either polarity (§3.1)."""
+    w, h = sensor_size
+    img = np.zeros((h, w), dtype=np.uint8)
+    img[events["y"], events["x"]] = 255
+    return img
+
+
+class Binner:
+    """Streaming binning: feed event chunks of any size, get complete :class:`EventFrame` objects.
+
+    In ``duration`` mode a bin is complete once an event at or after its end has arrived (or at :meth:`flush`)."""
+
+    def __init__(self, cfg: BinningConfig, sensor_size: tuple[int, int]) -> None:
+        self.cfg = cfg
+        self.sensor_size = sensor_size
+        self._pending: list[np.ndarray] = []
+        self._n_pending = 0
+        self._bin_start: float | None = None
+        self._index = 0
+
+    def reset(self, t_start: float | None = None) -> None:
+        """Drop buffered events; the next bin starts at ``t_start`` (or at the next event)."""
+        self._pending, self._n_pending = [], 0
+        self._bin_start = t_start
+
+    def _make(self, ev: np.ndarray, t_start: float, t_end: float) -> EventFrame:
+        t = 0.5 * (t_start + t_end) if self.cfg.timestamp == "mid" else t_end
+        frame = EventFrame(event_image(ev, self.sensor_size), t_start, t_end, t, int(ev.size), self._index)
+        self._index += 1
+        return frame
+
+    def push(self, events: np.ndarray) -> list[EventFrame]:
+        if events.size == 0:
+            return []
+        if self._bin_start is not None and self.cfg.mode == "count":
+            events = events[events["t"] >= self._bin_start]
+            self._bin_start = None
+        self._pending.append(events)
+        self._n_pending += events.size
+        if self.cfg.mode == "count" and self._n_pending < self.cfg.events_per_bin:
+            return []
+        buf = np.concatenate(self._pending) if len(self._pending) > 1 else self._pending[0]
+        frames = []
+        if self.cfg.mode == "count":
+            n = self.cfg.events_per_bin
+            k = buf.size // n
+            for i in range(k):
+                ev = buf[i * n : (i + 1) * n]
+                frames.append(self._make(ev, float(ev["t"][0]), float(ev["t"][-1])))
+            rest = buf[k * n :]
+        else:
+            if self._bin_start is None:
+                self._bin_start = float(buf["t"][0])
+            d = self.cfg.duration
+            t = buf["t"]
+            i0 = 0
+            while t[-1] >= self._bin_start + d:
+                end = self._bin_start + d
+                i1 = int(np.searchsorted(t, end, side="left"))
+                frames.append(self._make(buf[i0:i1], self._bin_start, end))
+                self._bin_start = end
+                i0 = i1
+            rest = buf[i0:]
+        self._pending = [rest] if rest.size else []
+        self._n_pending = rest.size
+        return frames
+
+    def flush(self) -> list[EventFrame]:
+        """The last, incomplete bin (if it holds any event)."""
+        if not self._n_pending:
+            return []
+        buf = np.concatenate(self._pending)
+        self._pending, self._n_pending = [], 0
+        t0 = float(buf["t"][0]) if self._bin_start is None or self.cfg.mode == "count" else self._bin_start
+        return [self._make(buf, t0, float(buf["t"][-1]))]

@@ -1,0 +1,292 @@
+"""Configuration of the tracker: one frozen dataclass per stage, composed into :class:`TrackerConfig`.
+
+Defaults are the paper's values where it gives them (section cited next to each); where it is silent the choice is
+stated. ``PRESETS`` holds ``paper`` (the paper's choices exactly) and ``default`` (the project's tuned pipeline). A
+YAML or TOML file, or ``key=value`` overrides with dotted keys (``binning.events_per_bin=2000``), change only the keys
+they name; unknown keys are an error naming the key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import tomllib
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any, Literal
+
+
+class ConfigError(ValueError):
+    """A configuration key or value is not what the tracker expects."""
+
+
+@dataclass(frozen=True)
+class BinningConfig:
+    mode: Literal["count", "duration"] = "count"  # §3.1: events grouped per interval
+    events_per_bin: int = 1000  # §4.1: "a bin of 1000 events was used" (shapes_6dof)
+    duration: float = 0.005  # seconds, for mode="duration" (not in the paper)
+    timestamp: Literal["mid", "end"] = "mid"  # time given to a bin's tracks; the paper does not say
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("count", "duration"):
+            raise ConfigError(f"binning.mode must be 'count' or 'duration', got {self.mode!r}")
+        if self.events_per_bin < 1:
+            raise ConfigError(f"binning.events_per_bin must be >= 1, got {self.events_per_bin}")
+        if not self.duration > 0:
+            raise ConfigError(f"binning.duration must be > 0 s, got {self.duration}")
+        if self.timestamp not in ("mid", "end"):
+            raise ConfigError(f"binning.timestamp must be 'mid' or 'end', got {self.timestamp!r}")
+
+
+@dataclass(frozen=True)
+class DetectionConfig:
+    patch_size: int = 19  # §3.2: "a square patch of size 19x19 centred on each corner point"
+    min_model_points: int = 5  # §3.2: "corners with less than five model points" are outliers
+    max_corners: int = 60  # Shi-Tomasi (§3.2); count not given in the paper
+    quality_level: float = 0.05
+    min_distance: float = 10.0  # px between corners
+    block_size: int = 5
+    canny_low: float = 50.0  # §3.2 / §4.2.2: Canny with hysteresis; thresholds not given
+    canny_high: float = 150.0
+    blur_sigma: float = 0.0  # Gaussian blur before Canny (0: none, as the paper)
+    subpixel_edges: bool = False  # model points moved onto the sub-pixel gradient maximum (not in the paper)
+    subpixel_corners: bool = False  # corners refined with cv2.cornerSubPix (not in the paper)
+
+    def __post_init__(self) -> None:
+        if self.patch_size < 3 or self.patch_size % 2 == 0:
+            raise ConfigError(f"detection.patch_size must be an odd integer >= 3, got {self.patch_size}")
+        if self.min_model_points < 1:
+            raise ConfigError(f"detection.min_model_points must be >= 1, got {self.min_model_points}")
+        if self.max_corners < 1:
+            raise ConfigError(f"detection.max_corners must be >= 1, got {self.max_corners}")
+        if not 0 < self.quality_level < 1:
+            raise ConfigError(f"detection.quality_level must be in (0, 1), got {self.quality_level}")
+        if self.canny_low > self.canny_high:
+            raise ConfigError(
+                f"detection.canny_low ({self.canny_low}) must not exceed detection.canny_high ({self.canny_high})"
+            )
+
+    @property
+    def half(self) -> int:
+        return self.patch_size // 2
+
+
+@dataclass(frozen=True)
+class TrackingConfig:
+    max_model_distance: float = 3.0  # §3.3.1: data points more than 3 px from every model point are dropped
+    min_data_points: int = 3  # §3.4: too few data points -> ICP cannot run; count not given
+    max_starved_frames: int = (
+        0  # event frames a feature may go without enough data points before it is dropped
+    )
+    border_margin: int = (
+        0  # extra px beyond half a patch at which a feature counts as too close to the border (§3.4)
+    )
+    max_step: float = (
+        0.0  # px; a feature moved further than this by one ICP is dropped (0: no limit; not in the paper)
+    )
+
+    def __post_init__(self) -> None:
+        if not self.max_model_distance > 0:
+            raise ConfigError(f"tracking.max_model_distance must be > 0 px, got {self.max_model_distance}")
+        if self.min_data_points < 1:
+            raise ConfigError(f"tracking.min_data_points must be >= 1, got {self.min_data_points}")
+        if self.max_starved_frames < 0:
+            raise ConfigError(f"tracking.max_starved_frames must be >= 0, got {self.max_starved_frames}")
+
+
+@dataclass(frozen=True)
+class IcpConfig:
+    # §3.3.2: open3d point-to-point ICP from the identity; the convergence criteria are parameters.
+    max_iterations: int = 30  # open3d's default
+    relative_fitness: float = 1e-6  # open3d's default
+    relative_rmse: float = 1e-6  # open3d's default
+    max_correspondence_distance: float = 3.0  # px; matches the 3 px data-point filter of §3.3.1
+    transform: Literal["rigid", "translation"] = "rigid"  # §3.3.2: rigid (rotation + translation)
+
+    def __post_init__(self) -> None:
+        if self.max_iterations < 1:
+            raise ConfigError(f"icp.max_iterations must be >= 1, got {self.max_iterations}")
+        if not self.max_correspondence_distance > 0:
+            raise ConfigError(
+                f"icp.max_correspondence_distance must be > 0, got {self.max_correspondence_distance}"
+            )
+        if self.transform not in ("rigid", "translation"):
+            raise ConfigError(f"icp.transform must be 'rigid' or 'translation', got {self.transform!r}")
+
+
+@dataclass(frozen=True)
+class ReinitConfig:
+    min_fraction: float = (
+        0.7  # §3.4: reinitialise below 70 % of the features detected at the last initialisation
+    )
+    min_features: int = 4  # §3.4: a detection with fewer features is skipped (the paper gives no number)
+    keep_tracks: bool = (
+        False  # False: a reinitialisation replaces all features (§3.4); True: survivors keep going
+    )
+    frame: Literal["closest", "next"] = (
+        "closest"  # §3.4: the frame closest in time; "next": the first frame after
+    )
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.min_fraction <= 1:
+            raise ConfigError(f"reinit.min_fraction must be in [0, 1], got {self.min_fraction}")
+        if self.min_features < 1:
+            raise ConfigError(f"reinit.min_features must be >= 1, got {self.min_features}")
+        if self.frame not in ("closest", "next"):
+            raise ConfigError(f"reinit.frame must be 'closest' or 'next', got {self.frame!r}")
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    binning: BinningConfig = field(default_factory=BinningConfig)
+    detection: DetectionConfig = field(default_factory=DetectionConfig)
+    tracking: TrackingConfig = field(default_factory=TrackingConfig)
+    icp: IcpConfig = field(default_factory=IcpConfig)
+    reinit: ReinitConfig = field(default_factory=ReinitConfig)
+    backend: Literal["open3d", "numpy", "fast"] = "open3d"  # §3.3.2: open3d; the others register the same way
+
+    def __post_init__(self) -> None:
+        if self.backend not in ("open3d", "numpy", "fast"):
+            raise ConfigError(f"backend must be 'open3d', 'numpy' or 'fast', got {self.backend!r}")
+        if self.backend == "open3d" and self.icp.transform != "rigid":
+            raise ConfigError(
+                "icp.transform='translation' needs backend 'numpy' or 'fast' (open3d estimates rigid)"
+            )
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def _paper() -> TrackerConfig:
+    return TrackerConfig()
+
+
+def _default() -> TrackerConfig:
+    """The project's default: the paper's pipeline with the changes that made it hold features longer on the
+    benchmark sequences (see docs/tracker.md)."""
+    base = TrackerConfig()
+    return replace(
+        base,
+        detection=replace(base.detection, subpixel_edges=True, subpixel_corners=True),
+        tracking=replace(base.tracking, max_starved_frames=3, max_step=4.0),
+        icp=replace(base.icp, transform="translation"),
+        backend="numpy",
+        reinit=replace(base.reinit, keep_tracks=True, frame="next"),
+    )
+
+
+PRESETS = {"paper": _paper, "default": _default}
+
+
+def preset(name: str) -> TrackerConfig:
+    if name not in PRESETS:
+        raise ConfigError(f"unknown tracker preset {name!r}; expected one of {sorted(PRESETS)}")
+    return PRESETS[name]()
+
+
+def _coerce(value: Any, current: Any, key: str) -> Any:
+    if isinstance(current, bool):
+        if isinstance(value, str):
+            low = value.lower()
+            if low in ("1", "true", "yes", "on"):
+                return True
+            if low in ("0", "false", "no", "off"):
+                return False
+            raise ConfigError(f"{key}: expected a boolean, got {value!r}")
+        return bool(value)
+    if isinstance(current, int) and not isinstance(current, bool):
+        try:
+            f = float(value)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{key}: expected an integer, got {value!r}") from None
+        if f != int(f):
+            raise ConfigError(f"{key}: expected an integer, got {value!r}")
+        return int(f)
+    if isinstance(current, float):
+        try:
+            return float(value)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{key}: expected a number, got {value!r}") from None
+    return value
+
+
+def apply_overrides(cfg: Any, overrides: dict[str, Any], prefix: str = "") -> Any:
+    """Return ``cfg`` with the (possibly nested) keys of ``overrides`` replaced; unknown keys raise ConfigError."""
+    names = {f.name for f in fields(cfg)}
+    changes = {}
+    for key, value in overrides.items():
+        head, _, rest = key.partition(".")
+        full = f"{prefix}{head}"
+        if head not in names:
+            raise ConfigError(f"unknown config key {full!r}; expected one of {sorted(names)}")
+        current = getattr(cfg, head)
+        if dataclasses.is_dataclass(current):
+            sub = {rest: value} if rest else value
+            if not isinstance(sub, dict):
+                raise ConfigError(f"{full}: expected a table of keys, got {value!r}")
+            changes[head] = apply_overrides(changes.get(head, current), sub, prefix=f"{full}.")
+        else:
+            if rest:
+                raise ConfigError(f"{full} is a value, not a table (got key {key!r})")
+            changes[head] = _coerce(value, current, full)
+    try:
+        return replace(cfg, **changes)
+    except ConfigError:
+        raise
+    except TypeError as exc:
+        raise ConfigError(f"{prefix or 'config'}: {exc}") from None
+
+
+def load_config_file(path: str | Path) -> dict[str, Any]:
+    """Read a YAML (.yaml/.yml), TOML (.toml) or JSON config file into a nested dict."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{path}: config file not found")
+    text = path.read_text()
+    try:
+        if path.suffix in (".yaml", ".yml"):
+            import yaml
+
+            data = yaml.safe_load(text) or {}
+        elif path.suffix == ".toml":
+            data = tomllib.loads(text)
+        elif path.suffix == ".json":
+            data = json.loads(text)
+        else:
+            raise ConfigError(
+                f"{path}: unknown config format {path.suffix!r} (expected .yaml, .yml, .toml or .json)"
+            )
+    except ConfigError:
+        raise
+    except Exception as exc:  # parse errors of any of the three formats
+        raise ConfigError(f"{path}: cannot parse the config: {exc}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a table of keys at the top level")
+    return data
+
+
+def parse_set(items: list[str]) -> dict[str, str]:
+    """Parse ``key=value`` strings (from ``--set``)."""
+    out = {}
+    for item in items:
+        key, eq, value = item.partition("=")
+        if not eq or not key.strip():
+            raise ConfigError(f"--set {item!r}: expected key=value, e.g. binning.events_per_bin=2000")
+        out[key.strip()] = value.strip()
+    return out
+
+
+def build_config(
+    preset_name: str = "default",
+    file: str | Path | None = None,
+    overrides: dict[str, Any] | None = None,
+) -> TrackerConfig:
+    """A preset, then a config file, then explicit overrides (later wins)."""
+    cfg = preset(preset_name)
+    if file is not None:
+        data = load_config_file(file)
+        data.pop("preset", None)
+        cfg = apply_overrides(cfg, data)
+    if overrides:
+        cfg = apply_overrides(cfg, overrides)
+    return cfg

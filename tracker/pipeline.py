@@ -1,0 +1,294 @@
+"""The DAVIS feature tracker of the paper (Algorithm 1), offline and online.
+
+:class:`Tracker` takes events in chunks of any size (``step``) and asks its :class:`FrameSource` for an intensity frame
+when it must (re)initialise features (§3.4: frames are obtained as required). :func:`track_dataset` runs it over an
+RPG-layout dataset.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import NamedTuple, Protocol
+
+import numpy as np
+
+from tracker.binning import Binner, EventFrame
+from tracker.config import TrackerConfig
+from tracker.detection import detect_features
+from tracker.registration import Feature, apply, get_backend
+
+
+class FrameLike(Protocol):
+    t: float
+
+    def load(self) -> np.ndarray: ...
+
+
+class FrameSource(Protocol):
+    """Where the tracker gets intensity frames from."""
+
+    def closest(self, t: float) -> FrameLike | None: ...
+
+    def next_after(self, t: float) -> FrameLike | None: ...
+
+
+class ArrayFrame(NamedTuple):
+    t: float
+    image: np.ndarray
+
+    def load(self) -> np.ndarray:
+        return self.image
+
+
+class ListFrameSource:
+    """Frames held in a list sorted by time (dataset frames, or in-memory ``ArrayFrame`` objects); new frames may be
+    appended online with :meth:`add`."""
+
+    def __init__(self, frames: list[FrameLike] | None = None) -> None:
+        self.frames: list[FrameLike] = sorted(frames or [], key=lambda f: f.t)
+        self._times = [f.t for f in self.frames]
+
+    def add(self, t: float, image: np.ndarray) -> None:
+        if self._times and t < self._times[-1]:
+            raise ValueError(f"frame at t={t} s arrives before the last frame (t={self._times[-1]} s)")
+        self.frames.append(ArrayFrame(t, image))
+        self._times.append(t)
+
+    def closest(self, t: float) -> FrameLike | None:
+        if not self.frames:
+            return None
+        i = int(np.searchsorted(self._times, t))
+        cands = [j for j in (i - 1, i) if 0 <= j < len(self.frames)]
+        return self.frames[min(cands, key=lambda j: abs(self._times[j] - t))]
+
+    def next_after(self, t: float) -> FrameLike | None:
+        i = int(np.searchsorted(self._times, t, side="right"))
+        return self.frames[i] if i < len(self.frames) else None
+
+
+class FrameResult(NamedTuple):
+    """What one event frame produced."""
+
+    frame: EventFrame
+    ids: np.ndarray  # live feature ids after this frame
+    positions: np.ndarray  # their corners (K x 2)
+    reinitialised: bool
+
+
+@dataclass
+class TrackerStats:
+    event_frames: int = 0
+    events: int = 0
+    events_skipped: int = 0  # before the first initialisation, or while waiting for a usable frame
+    initialisations: int = 0
+    frames_skipped: int = 0  # intensity frames whose detection gave too few features (§3.4)
+    features_detected: list[int] = field(default_factory=list)
+    dropped: dict[str, int] = field(default_factory=lambda: {"border": 0, "data_points": 0, "step": 0})
+    seconds: dict[str, float] = field(
+        default_factory=lambda: {"binning": 0.0, "detection": 0.0, "registration": 0.0}
+    )
+
+    def to_dict(self) -> dict:
+        total = sum(self.seconds.values())
+        return {
+            "event_frames": self.event_frames,
+            "events": self.events,
+            "events_skipped": self.events_skipped,
+            "initialisations": self.initialisations,
+            "reinitialisations": max(self.initialisations - 1, 0),
+            "intensity_frames_skipped": self.frames_skipped,
+            "features_detected": self.features_detected,
+            "features_total": int(sum(self.features_detected)),
+            "dropped": dict(self.dropped),
+            "seconds": {k: round(v, 4) for k, v in self.seconds.items()},
+            "events_per_second": (self.events / total) if total > 0 else None,
+        }
+
+
+class Tracker:
+    """Event-based feature tracking with ICP (Algorithm 1)."""
+
+    def __init__(self, config: TrackerConfig, sensor_size: tuple[int, int], frames: FrameSource) -> None:
+        self.config = config
+        self.sensor_size = sensor_size
+        self.frames = frames
+        self.binner = Binner(config.binning, sensor_size)
+        self.register = get_backend(config.backend)
+        self.features: list[Feature] = []
+        self.stats = TrackerStats()
+        self._starved: dict[int, int] = {}
+        self._next_id = 0
+        self._n_init = 0
+        self._trigger_t: float | None = None  # time the next (re)initialisation is for
+        self._pending: FrameLike | None = None  # the intensity frame chosen for it
+        self._need_init = True
+        self._rows: list[np.ndarray] = []
+
+    # ----------------------------------------------------------------------------------------------- public API
+    def step(self, events: np.ndarray) -> list[FrameResult]:
+        """Feed a chunk of events (sorted, continuing the previous chunk); returns the event frames completed."""
+        if events.size == 0:
+            return []
+        if self._trigger_t is None:
+            self._trigger_t = float(
+                events["t"][0]
+            )  # Algorithm 1, line 6: start at the frame closest to the events
+        t0 = time.perf_counter()
+        frames = self.binner.push(events)
+        self.stats.seconds["binning"] += time.perf_counter() - t0
+        self.stats.events += events.size
+        return [r for f in frames if (r := self._process(f)) is not None]
+
+    def flush(self) -> list[FrameResult]:
+        """Process the last, incomplete event frame."""
+        return [r for f in self.binner.flush() if (r := self._process(f)) is not None]
+
+    @property
+    def tracks(self) -> np.ndarray:
+        """All track rows so far: N x 4 (id, t, x, y)."""
+        return np.concatenate(self._rows) if self._rows else np.zeros((0, 4))
+
+    # ----------------------------------------------------------------------------------------------- internals
+    def _emit(self, t: float, features: list[Feature]) -> None:
+        if features:
+            rows = np.empty((len(features), 4))
+            rows[:, 0] = [f.id for f in features]
+            rows[:, 1] = t
+            rows[:, 2:] = np.array([f.center for f in features])
+            self._rows.append(rows)
+
+    def _choose_frame(self, t: float) -> FrameLike | None:
+        if self.stats.initialisations > 0 and self.config.reinit.frame == "next":
+            return self.frames.next_after(t)
+        return self.frames.closest(t)
+
+    def _try_initialise(self, t_now: float) -> bool:
+        """Detect features on the chosen frame once the events have reached it; frames whose detection gives too
+        few features are skipped for the next one (§3.4). Returns True when new features were adopted."""
+        cfg = self.config
+        if self._pending is None:
+            self._pending = self._choose_frame(self._trigger_t)
+        while self._pending is not None and self._pending.t <= t_now:
+            t0 = time.perf_counter()
+            det = detect_features(self._pending.load(), cfg.detection, cfg.tracking.border_margin)
+            self.stats.seconds["detection"] += time.perf_counter() - t0
+            if len(det.corners) >= cfg.reinit.min_features:
+                self._adopt(det.corners, det.models, self._pending.t)
+                self._pending = None
+                return True
+            self.stats.frames_skipped += 1
+            self._pending = self.frames.next_after(self._pending.t)
+        return False
+
+    def _adopt(self, corners: np.ndarray, models: list[np.ndarray], t_frame: float) -> None:
+        cfg = self.config
+        kept = self.features if cfg.reinit.keep_tracks else []
+        new = []
+        for c, m in zip(corners, models, strict=True):
+            if kept and min(np.hypot(*(f.center - c)) for f in kept) < cfg.detection.min_distance:
+                continue
+            new.append(Feature(self._next_id, c.copy(), m))
+            self._next_id += 1
+        self.features = kept + new
+        self._starved = {f.id: self._starved.get(f.id, 0) for f in self.features}
+        self._n_init = len(self.features)
+        self.stats.initialisations += 1
+        self.stats.features_detected.append(len(new))
+        self._need_init = False
+        self._emit(t_frame, new)
+
+    def _inside(self, c: np.ndarray) -> bool:
+        m = self.config.detection.half + self.config.tracking.border_margin
+        w, h = self.sensor_size
+        return m <= c[0] <= w - 1 - m and m <= c[1] <= h - 1 - m
+
+    def _process(self, ef: EventFrame) -> FrameResult | None:
+        cfg = self.config
+        reinit = False
+        if self._need_init:
+            reinit = self._try_initialise(ef.t_end)
+            if not self.features:  # tracking is suspended until a usable frame is reached
+                self.stats.events_skipped += ef.n_events
+                return None
+        self.stats.event_frames += 1
+        t0 = time.perf_counter()
+        regs = self.register(ef.image, self.features, cfg.detection.half, cfg.tracking, cfg.icp)
+        self.stats.seconds["registration"] += time.perf_counter() - t0
+        survivors = []
+        for f, r in zip(self.features, regs, strict=True):
+            if not r.ok:
+                self._starved[f.id] += 1
+                if self._starved[f.id] > cfg.tracking.max_starved_frames:
+                    self.stats.dropped["data_points"] += 1
+                    continue
+                survivors.append(f)
+                continue
+            self._starved[f.id] = 0
+            c = apply(r.T, f.center)
+            if cfg.tracking.max_step > 0 and np.hypot(*(c - f.center)) > cfg.tracking.max_step:
+                self.stats.dropped["step"] += 1
+                continue
+            if not self._inside(c):
+                self.stats.dropped["border"] += 1
+                continue
+            survivors.append(Feature(f.id, c, apply(r.T, f.model)))
+        self.features = survivors
+        self._emit(ef.t, self.features)
+        if not self._need_init and len(self.features) < cfg.reinit.min_fraction * self._n_init:
+            # §3.4: too few features left: reinitialise on the frame closest to this event frame
+            self._need_init = True
+            self._trigger_t = ef.t_end
+            self._pending = None
+            if not cfg.reinit.keep_tracks:
+                self.features = []
+            reinit = self._try_initialise(ef.t_end) or reinit
+        ids = np.array([f.id for f in self.features], dtype=np.int64)
+        pos = np.array([f.center for f in self.features]).reshape(-1, 2)
+        return FrameResult(ef, ids, pos, reinit)
+
+
+class TrackResult(NamedTuple):
+    tracks: np.ndarray  # N x 4 (id, t, x, y)
+    stats: dict
+    wall_seconds: float
+
+
+def track_events(
+    events: np.ndarray,
+    frames: FrameSource,
+    sensor_size: tuple[int, int],
+    config: TrackerConfig,
+    *,
+    chunk: int = 200_000,
+    progress=None,
+) -> TrackResult:
+    """Run the tracker over an event array (fed in chunks, as online); ``progress(n_events_done)`` is called per chunk."""
+    tracker = Tracker(config, sensor_size, frames)
+    t0 = time.perf_counter()
+    for i in range(0, events.size, chunk):
+        tracker.step(events[i : i + chunk])
+        if progress is not None:
+            progress(min(i + chunk, events.size))
+    tracker.flush()
+    wall = time.perf_counter() - t0
+    stats = tracker.stats.to_dict()
+    stats["wall_seconds"] = round(wall, 4)
+    stats["events_per_second_wall"] = tracker.stats.events / wall if wall > 0 else None
+    return TrackResult(tracker.tracks, stats, wall)
+
+
+def track_dataset(dataset, config: TrackerConfig, *, progress=None, chunk: int = 200_000) -> TrackResult:
+    """Track features through a :class:`tracker.io.Dataset`."""
+    if not dataset.frames:
+        raise ValueError(
+            f"{dataset.root}: the tracker needs intensity frames (images.txt) to detect features"
+        )
+    return track_events(
+        dataset.events,
+        ListFrameSource(dataset.frames),
+        dataset.sensor_size,
+        config,
+        chunk=chunk,
+        progress=progress,
+    )

@@ -1,0 +1,85 @@
+"""One tracking run with its output folder: load, track, write tracks.txt / summary.json / config.json / figures."""
+
+from __future__ import annotations
+
+import json
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from tracker.config import TrackerConfig
+from tracker.io import read_dataset
+from tracker.pipeline import track_dataset
+from tracker.tracks import write_tracks
+
+
+def run_tracking(
+    dataset_dir: Path,
+    out_dir: Path,
+    cfg: TrackerConfig,
+    *,
+    plots: bool = False,
+    sort_events: bool = False,
+    t_range: tuple[float | None, float | None] = (None, None),
+    cache: bool = True,
+    progress: bool = True,
+    preset_name: str = "",
+) -> dict:
+    """Track ``dataset_dir`` into ``out_dir``; returns the summary (also written as summary.json)."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "config.json").write_text(json.dumps({"preset": preset_name, **cfg.to_dict()}, indent=2))
+    t_load = time.perf_counter()
+    ds = read_dataset(dataset_dir, sort_events=sort_events, cache=cache)
+    load_s = time.perf_counter() - t_load
+    t0, t1 = t_range
+    if t0 is not None or t1 is not None:
+        ev = ds.events
+        lo = np.searchsorted(ev["t"], t0) if t0 is not None else 0
+        hi = np.searchsorted(ev["t"], t1) if t1 is not None else ev.size
+        ds.events = ev[lo:hi]
+        if ds.events.size == 0:
+            raise ValueError(f"{dataset_dir}: no events between t={t0} and t={t1} s")
+    bar = None
+    cb = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=int(ds.events.size), unit="ev", unit_scale=True, desc="tracking", mininterval=0.5)
+
+        def cb(n: int) -> None:
+            bar.update(n - bar.n)
+
+    try:
+        result = track_dataset(ds, cfg, progress=cb)
+    finally:
+        if bar is not None:
+            bar.close()
+    write_tracks(out_dir / "tracks.txt", result.tracks)
+    n_ids = int(np.unique(result.tracks[:, 0]).size) if len(result.tracks) else 0
+    summary = {
+        "dataset": str(dataset_dir),
+        "preset": preset_name,
+        "config": cfg.to_dict(),
+        "sensor_size": list(ds.sensor_size),
+        "events": int(ds.events.size),
+        "duration_s": ds.duration,
+        "repairs": ds.repairs,
+        "load_seconds": round(load_s, 4),
+        "tracks": n_ids,
+        "track_rows": int(len(result.tracks)),
+        "features": result.stats["features_total"],
+        "reinitialisations": result.stats["reinitialisations"],
+        "events_per_second": result.stats["events_per_second_wall"],
+        "real_time_factor": (ds.duration / result.wall_seconds) if result.wall_seconds > 0 else None,
+        "stats": result.stats,
+        "python": platform.python_version(),
+    }
+    if plots:
+        from tracker.plots import write_figures
+
+        summary["figures"] = [str(p.name) for p in write_figures(ds, result, cfg, out_dir / "figures")]
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
+    return summary
