@@ -143,6 +143,7 @@ class Robot:
         self._target = (0.0, 0.0)
         self._v = 0.0
         self._w = 0.0
+        self._applied: tuple[float, float] | None = None
         self._apply_wheels(0.0, 0.0)
 
     def cmd_vel(self, v: float, w: float) -> None:
@@ -166,6 +167,9 @@ class Robot:
         self._apply_wheels(self._v, self._w)
 
     def _apply_wheels(self, v: float, w: float) -> None:
+        if (v, w) == self._applied:
+            return  # the motors keep their targets
+        self._applied = (v, w)
         half = self.cfg.wheel_separation / 2
         r = self.cfg.wheel_radius
         self._pb.setJointMotorControlArray(

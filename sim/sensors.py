@@ -80,6 +80,7 @@ class CameraConfig:
     pitch_deg: float = 0.0  # downward tilt of the optical axis
     near: float = 0.02  # m, clipping planes
     far: float = 20.0
+    enabled: bool = True  # False: no frames at all (physics-only runs)
 
     def __post_init__(self):
         if self.width <= 0 or self.height <= 0:
@@ -136,6 +137,7 @@ class LidarConfig:
     rate_hz: float = 10.0  # RPLIDAR A1 scan rate (5.5-10 Hz)
     noise_std: float = 0.01  # m, Gaussian range noise (RPLIDAR A1: ~1% of range below 3 m)
     mount_xyz: tuple[float, float, float] = (0.0, 0.0, 0.18)  # m, on the top plate above the body
+    enabled: bool = True  # False: no scans at all
 
     def __post_init__(self):
         if self.beams < 1:
@@ -203,14 +205,14 @@ class Camera:
         self.frames_dropped = 0
 
     def is_due(self, t: float) -> bool:
-        return self._schedule.peek(t)
+        return self.cfg.enabled and self._schedule.peek(t)
 
     @property
     def has_pending(self) -> bool:
         return bool(self._pending)
 
     def poll(self, t: float, T_world_base: np.ndarray) -> list[CameraImage]:
-        if self._schedule.due(t):
+        if self.cfg.enabled and self._schedule.due(t):
             if self.cfg.dropout > 0 and self._rng.random() < self.cfg.dropout:
                 self.frames_dropped += 1
             else:
@@ -251,10 +253,10 @@ class Lidar:
         self._schedule = _Schedule(cfg.rate_hz)
 
     def is_due(self, t: float) -> bool:
-        return self._schedule.peek(t)
+        return self.cfg.enabled and self._schedule.peek(t)
 
     def poll(self, t: float, T_world_base: np.ndarray) -> list[LidarScan]:
-        if not self._schedule.due(t):
+        if not (self.cfg.enabled and self._schedule.due(t)):
             return []
         return [self.scan(t, T_world_base)]
 
@@ -300,6 +302,9 @@ class WheelOdometry:
         self._ticks = self._quantise(wheel_angles)
         self._t = 0.0
         self._schedule = _Schedule(cfg.rate_hz)
+
+    def is_due(self, t: float) -> bool:
+        return self._schedule.peek(t)
 
     def _quantise(self, angles: tuple[float, float]) -> np.ndarray:
         return np.floor(np.asarray(angles) / (2 * math.pi) * self.cfg.ticks_per_rev)

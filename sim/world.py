@@ -144,7 +144,8 @@ class World:
             pb.stepSimulation(physicsClientId=client)
             self._n += 1
             t = self._n / PHYSICS_HZ
-            out += self.odometry.poll(t, self.robot.wheel_angles())
+            if self.odometry.is_due(t):
+                out += self.odometry.poll(t, self.robot.wheel_angles())
             T = None
             if self.lidar.is_due(t):
                 T = self.robot.T_world_base()
