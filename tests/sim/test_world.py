@@ -211,3 +211,11 @@ def test_step_keeps_time_without_drift_and_rejects_bad_dt():
         assert world.time == pytest.approx(1.0, abs=1e-12)
         with pytest.raises(ValueError, match="dt"):
             world.step(-0.1)
+
+
+@pytest.mark.parametrize("name", ["default", "corridor"])
+def test_shipped_worlds_load_and_are_solvable(name):
+    spec = load_world_spec(name)
+    assert spec.name == name
+    assert spec.marker_boxes
+    assert check_solvable(spec).ok
