@@ -19,7 +19,9 @@ from scipy import ndimage
 
 @dataclass(frozen=True)
 class FrontierConfig:
-    min_frontier_size: float = 0.5  # m, explore_lite default min_frontier_size
+    min_frontier_size: float = (
+        0.75  # m (explore_lite default 0.5; slivers behind furniture are not worth a trip)
+    )
     potential_scale: float = 3.0  # explore_lite default potential_scale
     gain_scale: float = 1.0  # explore_lite default gain_scale
     blacklist_radius: float = 0.4  # m, goals closer than this to a blacklisted point are skipped
@@ -135,4 +137,169 @@ def find_frontiers(
         cost = cfg.potential_scale * d - cfg.gain_scale * size_m
         out.append(Frontier(int(sizes[lab]), cell_to_world(centroid_rc[None])[0], goal, d, cost))
     out.sort(key=lambda f: f.cost)
+    return out
+
+
+# --- camera coverage: which surfaces has the camera looked at? ------------------------------------------------
+@dataclass(frozen=True)
+class CoverageConfig:
+    # m: a surface farther than this from the camera is not "seen" (at 320x240 a 0.16 m marker is ~13 px there)
+    max_range: float = 2.5
+    max_incidence: float = np.radians(65.0)  # rad, grazing views do not count
+    rays: int = 120  # rays across the horizontal field of view
+    min_cluster: float = 0.2  # m of unseen surface worth a visit
+    view_distances: tuple[float, ...] = (1.0, 1.4, 0.8, 1.8)  # m, viewpoint distances tried, in order
+
+
+class InspectionTarget(NamedTuple):
+    point: np.ndarray  # world (x, y) on the unseen surface
+    normal: np.ndarray  # unit (x, y) out of the surface into free space
+    viewpoint: np.ndarray  # world (x, y, yaw): where to stand and look
+    distance: float  # m, BFS path length from the robot to the viewpoint
+    cells: int
+
+
+@numba.njit(cache=True)
+def _mark_view(occ, free, viewed, r0, c0, yaw, hfov, max_cells, n_rays, cos_max):  # pragma: no cover
+    rows, cols = occ.shape
+    for k in range(n_rays):
+        a = yaw - hfov / 2 + hfov * (k + 0.5) / n_rays
+        dr, dc = np.sin(a), np.cos(a)
+        s = 0.0
+        while s < max_cells:
+            r = int(np.floor(r0 + 0.5 + s * dr))
+            c = int(np.floor(c0 + 0.5 + s * dc))
+            if r < 0 or r >= rows or c < 0 or c >= cols:
+                break
+            if occ[r, c]:
+                # surface normal: towards the free cells around the hit
+                nr, nc = 0.0, 0.0
+                for i in range(-2, 3):
+                    for j in range(-2, 3):
+                        rr, cc = r + i, c + j
+                        if 0 <= rr < rows and 0 <= cc < cols and free[rr, cc]:
+                            nr += i
+                            nc += j
+                norm = np.hypot(nr, nc)
+                if norm > 0 and -(nr * dr + nc * dc) / norm >= cos_max:
+                    for i in range(-1, 2):
+                        for j in range(-1, 2):
+                            rr, cc = r + i, c + j
+                            if 0 <= rr < rows and 0 <= cc < cols and occ[rr, cc]:
+                                viewed[rr, cc] = True
+                break
+            s += 0.5
+
+
+@numba.njit(cache=True)
+def line_of_sight(occ, r0, c0, r1, c1) -> bool:  # pragma: no cover
+    """True when no occupied cell lies on the segment before the last 1.5 cells."""
+    n = int(max(abs(r1 - r0), abs(c1 - c0)) * 2) + 1
+    for k in range(n):
+        f = k / n
+        r = int(np.floor(r0 + 0.5 + f * (r1 - r0)))
+        c = int(np.floor(c0 + 0.5 + f * (c1 - c0)))
+        if np.hypot(r - r1, c - c1) <= 1.5:
+            return True
+        if occ[r, c]:
+            return False
+    return True
+
+
+class CameraCoverage:
+    """Occupied cells the camera has seen from close enough and not too obliquely."""
+
+    def __init__(self, shape: tuple[int, int], config: CoverageConfig | None = None):
+        self.config = config or CoverageConfig()
+        self.viewed = np.zeros(shape, dtype=bool)
+
+    def mark(
+        self, occupied: np.ndarray, free: np.ndarray, cam_rc, cam_yaw: float, hfov: float, resolution: float
+    ) -> None:
+        """One camera view from cell ``cam_rc`` looking along ``cam_yaw`` (world) with horizontal FOV ``hfov``."""
+        c = self.config
+        _mark_view(
+            occupied,
+            free,
+            self.viewed,
+            float(cam_rc[0]),
+            float(cam_rc[1]),
+            float(cam_yaw),
+            float(hfov),
+            c.max_range / resolution,
+            c.rays,
+            float(np.cos(c.max_incidence)),
+        )
+
+    def mark_done(self, occupied: np.ndarray, rc, radius_cells: int) -> None:
+        """Give up on the surface around ``rc`` (visited, or no viewpoint)."""
+        r, cc = int(rc[0]), int(rc[1])
+        rows, cols = self.viewed.shape
+        r0, r1, c0, c1 = (
+            max(0, r - radius_cells),
+            min(rows, r + radius_cells + 1),
+            max(0, cc - radius_cells),
+            min(cols, cc + radius_cells + 1),
+        )
+        self.viewed[r0:r1, c0:c1] |= occupied[r0:r1, c0:c1]
+
+
+def inspection_targets(
+    occupied: np.ndarray,
+    free: np.ndarray,
+    navigable: np.ndarray,
+    coverage: CameraCoverage,
+    robot_rc,
+    cell_to_world,
+    resolution: float,
+) -> list[InspectionTarget]:
+    """Unseen surfaces next to reachable free space, nearest viewpoint first."""
+    cfg = coverage.config
+    start = nearest_passable(navigable, robot_rc)
+    if start is None:
+        return []
+    dist = bfs_distance(navigable, start[0], start[1])
+    reached_free = ndimage.binary_dilation(dist >= 0, iterations=int(np.ceil(0.35 / resolution))) & free
+    surface = (
+        occupied & ~coverage.viewed & ndimage.binary_dilation(reached_free, structure=np.ones((3, 3), bool))
+    )
+    labels, n = ndimage.label(surface, structure=np.ones((3, 3), int))
+    if n == 0:
+        return []
+    # normals: gradient of the smoothed free mask points from surfaces into free space
+    sm = ndimage.gaussian_filter(free.astype(np.float64), 1.5)
+    g_r, g_c = np.gradient(sm)
+    out = []
+    min_cells = cfg.min_cluster / resolution
+    for lab, sl in enumerate(ndimage.find_objects(labels), start=1):
+        if sl is None:
+            continue
+        cells = np.argwhere(labels[sl] == lab) + [sl[0].start, sl[1].start]
+        if len(cells) < min_cells:
+            continue
+        centre = cells[np.argmin(((cells - cells.mean(0)) ** 2).sum(1))]
+        nrm = np.array([g_c[cells[:, 0], cells[:, 1]].sum(), g_r[cells[:, 0], cells[:, 1]].sum()])  # (x, y)
+        if np.linalg.norm(nrm) < 1e-9:
+            continue
+        nrm = nrm / np.linalg.norm(nrm)
+        p = cell_to_world(centre[None])[0]
+        for d in cfg.view_distances:
+            v = p + d * nrm
+            vrc = np.floor((v - p) / resolution).astype(int)[::-1] + centre
+            if not (0 <= vrc[0] < navigable.shape[0] and 0 <= vrc[1] < navigable.shape[1]):
+                continue
+            snap = nearest_passable(dist >= 0, vrc, max_cells=int(0.3 / resolution))
+            if snap is None or not line_of_sight(occupied, snap[0], snap[1], int(centre[0]), int(centre[1])):
+                continue
+            vp = cell_to_world(np.array([snap]))[0]
+            yaw = float(np.arctan2(p[1] - vp[1], p[0] - vp[0]))
+            out.append(
+                InspectionTarget(
+                    p, nrm, np.array([vp[0], vp[1], yaw]), float(dist[snap]) * resolution, len(cells)
+                )
+            )
+            break
+        else:
+            coverage.viewed[cells[:, 0], cells[:, 1]] = True  # no viewpoint: not worth retrying
+    out.sort(key=lambda t: t.distance)
     return out

@@ -16,7 +16,14 @@ import numpy as np
 import py_trees
 from py_trees.common import Access, Status
 
-from behaviors.frontiers import FrontierConfig, find_frontiers
+from behaviors.frontiers import (
+    CameraCoverage,
+    CoverageConfig,
+    FrontierConfig,
+    InspectionTarget,
+    find_frontiers,
+    inspection_targets,
+)
 from behaviors.planning import (
     ControllerConfig,
     PathFollower,
@@ -43,6 +50,9 @@ BB_DEFAULTS = {
     "failure_reason": None,
     "path": None,  # N x 2 current path, for plotting
     "recoveries": 0,
+    "coverage": None,  # behaviors.frontiers.CameraCoverage: surfaces the camera has seen
+    "goal_view": None,  # (x, y, yaw) current inspection viewpoint
+    "last_image_stamp": -1.0,  # capture time of the latest image processed
 }
 
 
@@ -381,7 +391,7 @@ class NavigateToGoal(_Node):
         return Status.RUNNING
 
     def terminate(self, new_status: Status) -> None:
-        if self.robot is not None and new_status != Status.SUCCESS:
+        if self.robot is not None and self.status == Status.RUNNING and new_status != Status.SUCCESS:
             self.robot.stop()
 
 
@@ -443,7 +453,7 @@ class ExploreFrontiers(_Node):
         controller=None,
         nav=None,
         reached: float = 0.3,
-        empty_grace: float = 3.0,
+        recheck: float = 1.0,
     ):
         super().__init__(name)
         self.frontier = frontier or FrontierConfig()
@@ -451,11 +461,11 @@ class ExploreFrontiers(_Node):
         self.controller = controller or ControllerConfig()
         self.nav = nav or NavConfig()
         self.reached = reached  # m, a frontier goal this close counts as reached
-        self.empty_grace = empty_grace  # s of "no frontier" before declaring the world explored
+        self.recheck = recheck  # s between frontier searches once none was left
         self.drv = _Driver(self.nav)
         self.blacklist: list[np.ndarray] = []
         self.target = None
-        self._empty_since = None
+        self._empty_until = -np.inf
 
     def initialise(self) -> None:
         self.drv.reset(self.now())
@@ -508,18 +518,16 @@ class ExploreFrontiers(_Node):
         if self.target is not None and np.hypot(*(self.target - pose[:2])) < self.reached:
             self.blacklist.append(self.target.copy())  # reached: this goal is done
             need, self.target = True, None
-        if need and not self._choose(pose):
-            self.robot.stop()
+        if need and (t < self._empty_until or not self._choose(pose)):
+            # nothing left to explore with the lidar: let the next behaviour (surface inspection) work
+            if t >= self._empty_until:
+                self._empty_until = t + self.recheck
             self.drv.follower = None
-            self._empty_since = t if self._empty_since is None else self._empty_since
-            if t - self._empty_since >= self.empty_grace:
-                self.bb.explored = True
-                self.bb.failure_reason = "explored: no reachable frontier left and the marker was not found"
-                self.feedback_message = "explored"
-                return Status.FAILURE
-            self.feedback_message = "no frontier (waiting)"
-            return Status.RUNNING
-        self._empty_since = None
+            self.bb.explored = True
+            self.bb.failure_reason = "explored: no reachable frontier left and the marker was not found"
+            self.feedback_message = "explored"
+            return Status.FAILURE
+        self.bb.explored = False
         if self.drv.follower is None:
             return Status.RUNNING
         cmd = self.drv.follower.command(pose, self.bb.scan_points)
@@ -539,7 +547,149 @@ class ExploreFrontiers(_Node):
         return Status.RUNNING
 
     def terminate(self, new_status: Status) -> None:
-        if self.robot is not None:
+        if self.robot is not None and self.status == Status.RUNNING:
+            self.robot.stop()
+
+
+class CameraCoverageUpdate(_Node):
+    """Marks the surfaces each new camera image looked at (from the SLAM pose at the capture stamp)."""
+
+    READ = ("new_images", "grid")
+    WRITE = ("coverage", "last_image_stamp")
+
+    def __init__(self, name: str, config: CoverageConfig | None = None):
+        super().__init__(name)
+        self.config = config or CoverageConfig()
+        self.coverage = None
+        self.slam = None
+
+    def setup(self, **kwargs) -> None:
+        super().setup(**kwargs)
+        self.slam = kwargs.get("slam", self.slam)
+
+    def update(self) -> Status:
+        grid, images = self.bb.grid, self.bb.new_images
+        if grid is None or not images or self.slam is None or self.slam.T_map_odom is None:
+            return Status.RUNNING
+        if self.coverage is None:
+            self.coverage = CameraCoverage(grid.logodds.shape, self.config)
+            self.bb.coverage = self.coverage
+        occ, free = grid.occupied(), grid.free()
+        for img in images:
+            T_world_cam = se3_from_se2(self.slam.pose_at(img.stamp)) @ np.asarray(img.T_base_cam)
+            z = T_world_cam[:3, 2]  # optical axis
+            width = np.asarray(img.rgb).shape[1]
+            hfov = 2.0 * np.arctan(0.5 * width / float(np.asarray(img.K)[0, 0]))
+            rc = (T_world_cam[:2, 3] - np.asarray(grid.origin)) / grid.resolution - 0.5
+            self.coverage.mark(
+                occ, free, (rc[1], rc[0]), float(np.arctan2(z[1], z[0])), hfov, grid.resolution
+            )
+        self.feedback_message = f"{int(self.coverage.viewed.sum())} surface cells seen"
+        return Status.RUNNING
+
+
+class InspectSurfaces(_Node):
+    """Once the lidar map is complete: visit viewpoints in front of surfaces the camera has not seen yet.
+
+    The camera sees less than the lidar (a 75 deg field of view, a marker readable up to ~2 m): a marker can face
+    a wall the robot only passed. FAILURE when no unseen reachable surface is left (the mission's end)."""
+
+    READ = ("pose", "grid", "scan_points", "stuck", "coverage", "last_image_stamp")
+    WRITE = ("stuck", "failure_reason", "path", "goal_view")
+
+    def __init__(
+        self, name: str, planner=None, controller=None, nav=None, dwell: float = 4.0, recheck: float = 1.0
+    ):
+        super().__init__(name)
+        self.planner = planner or PlannerConfig()
+        self.controller = controller or ControllerConfig()
+        self.nav = nav or NavConfig()
+        self.dwell = dwell  # s at most standing at a viewpoint waiting for an image captured there
+        self.recheck = recheck
+        self.drv = _Driver(self.nav)
+        self.target: InspectionTarget | None = None
+        self._arrived_t = None
+        self._empty_until = -np.inf
+        self.visited = 0
+
+    def initialise(self) -> None:
+        self.drv.reset(self.now())
+        self.target, self._arrived_t = None, None
+
+    def _give_up_target(self) -> None:
+        grid, cov = self.bb.grid, self.bb.coverage
+        rc = grid.world_to_cell([self.target.point])[0]
+        cov.mark_done(grid.occupied(), rc, int(np.ceil(0.4 / grid.resolution)))
+        self.target, self._arrived_t, self.drv.follower = None, None, None
+
+    def _choose(self, pose) -> bool:
+        grid, cov = self.bb.grid, self.bb.coverage
+        cost = cost_grid(grid, self.planner)
+        navigable = (
+            grid.free() & np.isfinite(cost) & (grid.obstacle_distance() > self.planner.inflation_radius)
+        )
+        targets = inspection_targets(
+            grid.occupied(),
+            grid.free(),
+            navigable,
+            cov,
+            grid.world_to_cell([pose[:2]])[0],
+            grid.cell_to_world,
+            grid.resolution,
+        )
+        for tg in targets[:5]:
+            path = plan_path(grid, pose[:2], tg.viewpoint[:2], self.planner, cost=cost)
+            self.target = tg
+            if path is None:
+                self._give_up_target()
+                continue
+            self.drv.reset(self.now())
+            self.drv.follower = PathFollower(path.points, self.controller, goal_yaw=float(tg.viewpoint[2]))
+            self.drv.planned_t = self.now()
+            self.bb.path = path.points
+            self.bb.goal_view = tg.viewpoint
+            return True
+        return False
+
+    def update(self) -> Status:
+        pose, grid, cov = self.bb.pose, self.bb.grid, self.bb.coverage
+        if self.bb.stuck:
+            return Status.FAILURE
+        if pose is None or grid is None or cov is None:
+            self.feedback_message = "waiting for map and camera"
+            return Status.RUNNING
+        t = self.now()
+        if self.target is None and (t < self._empty_until or not self._choose(pose)):
+            if t >= self._empty_until:
+                self._empty_until = t + self.recheck
+            self.bb.failure_reason = (
+                "explored and every reachable surface inspected: the marker was not found"
+            )
+            self.feedback_message = "nothing left to inspect"
+            return Status.FAILURE
+        if self._arrived_t is not None:  # dwell at the viewpoint so the camera delivers frames
+            self.robot.stop()
+            seen = self.bb.last_image_stamp >= self._arrived_t + 0.1  # an image taken here was processed
+            if seen or t - self._arrived_t >= self.dwell:
+                self.visited += 1
+                self._give_up_target()
+            return Status.RUNNING
+        cmd = self.drv.follower.command(pose, self.bb.scan_points)
+        if cmd.done:
+            self.robot.stop()
+            self._arrived_t = t
+            return Status.RUNNING
+        if self.drv.stuck(t, pose, cmd):
+            self.robot.stop()
+            self._give_up_target()
+            self.bb.stuck = True
+            return Status.FAILURE
+        self.robot.send_velocity(cmd.v, cmd.w)
+        self.feedback_message = f"viewpoint {np.round(self.target.viewpoint, 2)} ({self.visited} visited)"
+        return Status.RUNNING
+
+    def terminate(self, new_status: Status) -> None:
+        if self.robot is not None and self.status == Status.RUNNING:
             self.robot.stop()
 
 
@@ -604,7 +754,7 @@ class Recover(_Node):
         return Status.RUNNING
 
     def terminate(self, new_status: Status) -> None:
-        if self.robot is not None:
+        if self.robot is not None and self.status == Status.RUNNING:
             self.robot.stop()
 
 

@@ -151,8 +151,8 @@ def plan_path(
 # --- path following ------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class ControllerConfig:
-    max_v: float = 0.35  # m/s, cruise (Kobuki max 0.7)
-    max_w: float = 1.5  # rad/s (Kobuki max 3.0)
+    max_v: float = 0.5  # m/s, cruise (Kobuki max 0.7)
+    max_w: float = 2.0  # rad/s (Kobuki max 3.0)
     min_v: float = 0.04  # m/s, slowest forward speed near the goal
     lookahead: float = 0.35  # m, pure pursuit lookahead
     k_v: float = 0.8  # 1/s, v = k_v * remaining distance near the end
@@ -172,18 +172,20 @@ class Command(NamedTuple):
     blocked: bool
 
 
-def obstacle_ahead(points_base: np.ndarray, config: ControllerConfig, direction: float = 1.0) -> bool:
-    """True when a lidar point (base frame, N x 2) lies in the corridor ahead (direction=+1) or behind (-1)."""
+def obstacle_ahead(
+    points_base: np.ndarray, config: ControllerConfig, direction: float = 1.0, remaining: float = np.inf
+) -> bool:
+    """True when a lidar point (base frame, N x 2) lies in the corridor ahead (direction=+1) or behind (-1).
+
+    The corridor reaches ``stop_distance`` beyond the bumper, or only ``remaining`` metres plus the side margin
+    when the goal is closer than that (so a goal next to a wall can be reached)."""
     if points_base is None or len(points_base) == 0:
         return False
     c = config
     x = points_base[:, 0] * direction
     y = points_base[:, 1]
-    return bool(
-        np.any(
-            (x > 0) & (x < c.robot_radius + c.stop_distance) & (np.abs(y) < c.robot_radius + c.side_margin)
-        )
-    )
+    reach = c.robot_radius + min(c.stop_distance, remaining + c.side_margin)
+    return bool(np.any((x > 0) & (x < reach) & (np.abs(y) < c.robot_radius + c.side_margin)))
 
 
 class PathFollower:
@@ -240,6 +242,6 @@ class PathFollower:
         v = float(np.clip(c.k_v * self.remaining(pose), c.min_v, c.max_v)) * max(np.cos(alpha), 0.2)
         L = max(float(np.hypot(*(target - p))), 1e-3)
         w = float(np.clip(2.0 * v * np.sin(alpha) / L + 0.5 * alpha, -c.max_w, c.max_w))
-        if obstacle_ahead(points_base, c):
+        if obstacle_ahead(points_base, c, remaining=d_goal):
             return Command(0.0, w if abs(alpha) > np.radians(10) else 0.0, False, True)
         return Command(v, w, False, False)

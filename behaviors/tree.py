@@ -2,7 +2,9 @@
 
 ```
 Mission (Parallel, succeeds with Task)
-├── ToBlackboard          sensors -> SLAM -> map -> blackboard (always RUNNING)
+├── ToBlackboard (Parallel)
+│   ├── Sensors_To_BB     sensors -> SLAM -> map -> blackboard (always RUNNING)
+│   └── Camera_Coverage   which surfaces the camera has looked at
 ├── Detect_ArUco          detection on every new image, in parallel with everything (always RUNNING)
 └── Task_Timeout          sim-clock time budget
     └── Task (Selector)
@@ -11,7 +13,7 @@ Mission (Parallel, succeeds with Task)
         │   ├── Standoff_Goal
         │   ├── Navigate_or_Recover (Selector): Navigate_To_Marker, Recover
         │   └── Confirm_Arrival
-        └── Explore (Selector): Explore_Frontiers, Recover
+        └── Explore (Selector): Explore_Frontiers, Inspect_Surfaces, Recover
 ```
 Selectors and sequences have no memory: every tick re-checks ``Marker_Known?`` first, so a marker detected
 during exploration pre-empts exploring at the next tick.
@@ -23,13 +25,15 @@ from dataclasses import dataclass, field
 
 import py_trees
 
-from behaviors.frontiers import FrontierConfig
+from behaviors.frontiers import CoverageConfig, FrontierConfig
 from behaviors.nodes import (
+    CameraCoverageUpdate,
     ComputeStandoffGoal,
     Confirm,
     DetectAruco,
     DetectionConfig,
     ExploreFrontiers,
+    InspectSurfaces,
     MarkerKnown,
     NavConfig,
     NavigateToGoal,
@@ -51,6 +55,7 @@ class TreeConfig:
     explore_controller: ControllerConfig = field(default_factory=ControllerConfig)
     approach_controller: ControllerConfig = field(default_factory=lambda: ControllerConfig(max_v=0.25))
     nav: NavConfig = field(default_factory=NavConfig)
+    coverage: CoverageConfig = field(default_factory=CoverageConfig)
 
 
 def build_task(cfg: TreeConfig) -> py_trees.behaviour.Behaviour:
@@ -76,6 +81,7 @@ def build_task(cfg: TreeConfig) -> py_trees.behaviour.Behaviour:
         memory=False,
         children=[
             ExploreFrontiers("Explore_Frontiers", cfg.frontier, cfg.planner, cfg.explore_controller, cfg.nav),
+            InspectSurfaces("Inspect_Surfaces", cfg.planner, cfg.explore_controller, cfg.nav),
             Recover("Recover_Explore"),
         ],
     )
@@ -87,11 +93,19 @@ def build_tree(cfg: TreeConfig | None = None) -> py_trees.behaviour.Behaviour:
     """The root of the mission tree (configuration only; handles come with ``setup``)."""
     cfg = cfg or TreeConfig()
     task = build_task(cfg)
+    to_bb = py_trees.composites.Parallel(
+        "ToBlackboard",
+        policy=py_trees.common.ParallelPolicy.SuccessOnAll(synchronise=False),
+        children=[
+            SensorsToBlackboard("Sensors_To_BB"),
+            CameraCoverageUpdate("Camera_Coverage", cfg.coverage),
+        ],
+    )
     return py_trees.composites.Parallel(
         "Mission",
         policy=py_trees.common.ParallelPolicy.SuccessOnSelected(children=[task], synchronise=False),
         children=[
-            SensorsToBlackboard("ToBlackboard"),
+            to_bb,
             DetectAruco("Detect_ArUco", cfg.target_id, cfg.detection),
             task,
         ],

@@ -210,7 +210,7 @@ def test_explore_moves_towards_frontier_and_fails_when_explored():
     robot = KinematicRobot(box(0, 0, 3, 2), start=(1.0, 1.0, 0.0))
     slam = ScanMatchingSlam(grid=OccupancyGrid.around((0, 0, 3, 2)), initial_pose=(1.0, 1.0, 0.0))
     s = mapped(robot, slam)
-    ex = setup(ExploreFrontiers("ex", empty_grace=1.0), robot=robot)
+    ex = setup(ExploreFrontiers("ex"), robot=robot)
     statuses = []
     for _ in range(200):
         tick(s)
@@ -228,11 +228,17 @@ def test_explore_drives_into_unknown_corridor():
     slam = ScanMatchingSlam(grid=OccupancyGrid.around((0, 0, 12, 1.2)), initial_pose=(0.6, 0.6, 0.0))
     s = mapped(robot, slam)
     ex = setup(ExploreFrontiers("ex"), robot=robot)
-    for _ in range(150):
+    statuses = []
+    for _ in range(400):
         tick(s)
-        assert tick(ex) == Status.RUNNING
+        statuses.append(tick(ex))
+        if statuses[-1] != Status.RUNNING:
+            break
         robot.step()
+    assert statuses.count(Status.RUNNING) > 20 and statuses[-1] == Status.FAILURE
     assert robot.pose[0] > 3.0  # went down the corridor, beyond the initial 3 m of cleared space
+    assert BB.get("/explored") is True  # the corridor's far end is mapped now
+    assert BB.get("/grid").free()[tuple(BB.get("/grid").world_to_cell([[11.5, 0.6]])[0])]
 
 
 def test_sim_timeout_uses_robot_clock():
