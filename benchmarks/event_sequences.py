@@ -40,6 +40,13 @@ def _short(summary: dict) -> dict:
     return out
 
 
+def _scores(est, gt) -> dict:
+    """Metrics with the relative age against the gt tracks, plus age_5 of deep_ev_tracker's synchronous mode."""
+    out = _short(evaluate_tracks(est, gt).summary())
+    sync = evaluate_tracks(est, gt, mode="sync").summary()["age_5"]
+    return out | {"age_5_sync": round(sync, 4) if math.isfinite(sync) else None}
+
+
 def _tracker():
     """(preset function, track_dataset) if the event tracker is available, else (None, reason)."""
     try:
@@ -75,12 +82,10 @@ def run_preset(name: str, duration: float, seed: int, root: Path, tracker) -> di
         t0 = time.perf_counter()
         est = fn(frames)
         write_tracks(out / f"{label}_tracks.txt", est)
-        row[label] = _short(evaluate_tracks(est, gt).summary()) | {
-            "seconds": round(time.perf_counter() - t0, 3)
-        }
+        row[label] = _scores(est, gt) | {"seconds": round(time.perf_counter() - t0, 3)}
         # the same, started at the exact corners: what remains is the method's drift, not its detector's offset
         est0 = fn(frames, initial=at_first[:, 2:])
-        row[label + "_exact_start"] = _short(evaluate_tracks(est0, gt).summary())
+        row[label + "_exact_start"] = _scores(est0, gt)
     if tracker is not None:
         preset, track_dataset = tracker
         for cfg_name in ("default", "paper"):
@@ -90,8 +95,8 @@ def run_preset(name: str, duration: float, seed: int, root: Path, tracker) -> di
                 row[f"tracker_{cfg_name}"] = {"error": f"{type(exc).__name__}: {exc}"}
                 continue
             write_tracks(out / f"tracker_{cfg_name}_tracks.txt", res.tracks)
-            summ = evaluate_tracks(res.tracks, gt).summary() if len(res.tracks) else {}
-            row[f"tracker_{cfg_name}"] = _short(summ) | {"seconds": round(res.wall_seconds, 3)}
+            scores = _scores(res.tracks, gt) if len(res.tracks) else _short({}) | {"age_5_sync": None}
+            row[f"tracker_{cfg_name}"] = scores | {"seconds": round(res.wall_seconds, 3)}
     return row
 
 
@@ -141,6 +146,7 @@ def main(argv: list[str] | None = None) -> int:
                     f"    {label:20s} te_5 {r['te_5'] if r['te_5'] is not None else float('nan'):6.3f} px  "
                     f"age_5 {r['age_5'] if r['age_5'] is not None else float('nan'):5.3f}  "
                     f"expected_age {r['expected_age'] if r['expected_age'] is not None else float('nan'):5.3f}  "
+                    f"age_5_sync {r['age_5_sync'] if r['age_5_sync'] is not None else float('nan'):5.3f}  "
                     f"matched {r['n_matched']}/{r['n_estimated']}"
                 )
     print(json.dumps({"duration_s": args.duration, "seed": args.seed, "budget": budget, "tracker_note": note,

@@ -17,6 +17,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gt", required=True, help="ground-truth tracks file, or a folder with gt_tracks.txt")
     p.add_argument("--out", required=True, help="metrics JSON to write")
     p.add_argument("--radius", type=float, default=4.0, help="association radius in px (default 4)")
+    p.add_argument(
+        "--mode",
+        choices=("gt", "sync"),
+        default="gt",
+        help="relative age against the gt track's remaining duration (gt, default) or the estimate's own span (sync)",
+    )
     p.add_argument("--plots", default=None, help="folder for errors.png and age_vs_threshold.png")
     return p
 
@@ -34,7 +40,9 @@ def main(argv: list[str] | None = None) -> int:
     if gt_path.is_dir():
         gt_path = gt_path / "gt_tracks.txt"
     try:
-        result = evaluate_tracks(read_tracks(args.tracks), read_tracks(gt_path), radius=args.radius)
+        result = evaluate_tracks(
+            read_tracks(args.tracks), read_tracks(gt_path), radius=args.radius, mode=args.mode
+        )
     except (DatasetError, MetricsError) as exc:
         print(f"eventbot-track eval: error: {exc}")
         return 2

@@ -8,7 +8,10 @@ uzh-rpg/rpg_feature_tracking_analysis:
 - a track *ends* at its first error above the threshold (the last sample before it counts), or where the estimate
   itself ends;
 - feature age = end time - start time; the relative age divides it by the ground-truth track's remaining duration
-  (from the estimate's start to the end of the gt track), capped at 1;
+  (from the estimate's start to the end of the gt track), capped at 1 (``mode="gt"``, the default, which counts a
+  track the estimator dropped early as lost); with ``mode="sync"`` the gt track is first cropped to the estimate's
+  time span, as deep_ev_tracker's ``benchmark.py`` does (``asynchronous=False``), so the relative age is the share of
+  the estimate's own life spent within the threshold;
 - per threshold in 1..31 px: ``inliers`` = fraction of tracks with a non-zero age, ``age`` = mean relative age of
   those; ``age_mu`` / ``inliers_mu`` = means over the thresholds, ``expected_age`` = mean over the thresholds of
   inliers x age;
@@ -48,6 +51,7 @@ class TrackScore:
     start_offset: float  # px between the estimate's first point and the gt track at that time
     t_start: float
     gt_end: float
+    est_end: float
     times: np.ndarray  # gt timestamps used (t >= t_start, within the estimate's span)
     errors: np.ndarray  # px at those times
     end_times: np.ndarray  # per threshold: the time the track ends (t_start if it fails at once)
@@ -56,8 +60,11 @@ class TrackScore:
     def age(self, k: int) -> float:
         return float(self.end_times[k] - self.t_start)
 
-    def rel_age(self, k: int) -> float:
-        return min(1.0, self.age(k) / (self.gt_end - self.t_start))
+    def rel_age(self, k: int, mode: str = "gt") -> float:
+        end = self.gt_end if mode == "gt" else min(self.gt_end, self.est_end)
+        if end <= self.t_start:
+            return 0.0
+        return min(1.0, self.age(k) / (end - self.t_start))
 
 
 @dataclass
@@ -68,6 +75,7 @@ class EvalResult:
     n_gt: int
     n_unmatched: int
     radius: float
+    mode: str = "gt"
     inliers: np.ndarray = field(init=False)  # per threshold
     age: np.ndarray = field(init=False)  # per threshold: mean relative age of the inliers
     age_abs: np.ndarray = field(init=False)  # per threshold: mean absolute age (s) of the inliers
@@ -79,7 +87,7 @@ class EvalResult:
         self.age_abs = np.zeros(n_t)
         if not self.scores:
             return
-        rel = np.array([[s.rel_age(k) for k in range(n_t)] for s in self.scores])
+        rel = np.array([[s.rel_age(k, self.mode) for k in range(n_t)] for s in self.scores])
         ab = np.array([[s.age(k) for k in range(n_t)] for s in self.scores])
         alive = rel > 0
         self.inliers = alive.mean(axis=0)
@@ -102,7 +110,7 @@ class EvalResult:
     def te(self, threshold: float = 5) -> float:
         """Mean tracking error (px) of the tracks alive at this threshold."""
         k = self._k(threshold)
-        v = np.array([s.track_errors[k] for s in self.scores if s.rel_age(k) > 0])
+        v = np.array([s.track_errors[k] for s in self.scores if s.rel_age(k, self.mode) > 0])
         return float(v.mean()) if v.size else float("nan")
 
     def summary(self) -> dict:
@@ -113,6 +121,7 @@ class EvalResult:
             "n_unmatched": self.n_unmatched,
             "n_gt": self.n_gt,
             "radius_px": self.radius,
+            "mode": self.mode,
             "inliers": float(self.inliers.mean()) if len(self.thresholds) else float("nan"),
             "age_mu": float(self.age.mean()),
             "expected_age": float(np.mean(self.inliers * self.age)),
@@ -137,7 +146,7 @@ class EvalResult:
                 "start_offset_px": s.start_offset,
                 "end_5": float(s.end_times[k5]),
                 "age_5_s": s.age(k5),
-                "rel_age_5": s.rel_age(k5),
+                "rel_age_5": s.rel_age(k5, self.mode),
                 "te_5": None if np.isnan(s.track_errors[k5]) else float(s.track_errors[k5]),
                 "max_error_px": float(s.errors.max()) if s.errors.size else None,
             }
@@ -242,7 +251,7 @@ def _score(
             if f > 0:
                 end_times[k] = times[f - 1]
                 track_err[k] = float(err[:f].mean())
-    return TrackScore(eid, gid, offset, t0, g_end, times, err, end_times, track_err)
+    return TrackScore(eid, gid, offset, t0, g_end, t_end_est, times, err, end_times, track_err)
 
 
 def evaluate_tracks(
@@ -251,8 +260,14 @@ def evaluate_tracks(
     thresholds=DEFAULT_THRESHOLDS,
     *,
     radius: float = 4.0,
+    mode: str = "gt",
 ) -> EvalResult:
-    """Score estimated tracks (N x 4: id, t, x, y) against ground-truth tracks (same layout)."""
+    """Score estimated tracks (N x 4: id, t, x, y) against ground-truth tracks (same layout).
+
+    ``mode``: "gt" (relative age against the gt track's remaining duration) or "sync" (against the estimate's own
+    span within the gt track, deep_ev_tracker's synchronous benchmark)."""
+    if mode not in ("gt", "sync"):
+        raise MetricsError(f"mode must be 'gt' or 'sync', got {mode!r}")
     est_a = _check_tracks(est_tracks, "estimated tracks")
     gt_a = _check_tracks(gt_tracks, "ground-truth tracks")
     thr = np.asarray(list(thresholds), dtype=np.float64)
@@ -271,7 +286,7 @@ def evaluate_tracks(
         s = _score(eid, gid, off, est[eid], gt[gid], thr)
         if s is not None:
             scores.append(s)
-    return EvalResult(thr, scores, len(est), len(gt), n_unmatched, float(radius))
+    return EvalResult(thr, scores, len(est), len(gt), n_unmatched, float(radius), mode)
 
 
 # --------------------------------------------------------------------------------------------------------- plots

@@ -137,3 +137,9 @@ def test_bad_parameters_raise(tmp_path):
         generate_sequence("shapes_6dof", 0.1, out=f, progress=False)
     with pytest.raises(SystemExit):
         events_main(["sequence", "--preset", "nope", "--out", str(tmp_path)])
+
+
+def test_cli_lists_the_library_presets():
+    from sim import events_cli, sequences
+
+    assert events_cli.PRESETS == sequences.PRESETS

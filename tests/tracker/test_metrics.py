@@ -51,6 +51,8 @@ def test_an_estimate_that_stops_early_or_starts_late():
     r = evaluate_tracks(short, GT, thresholds=[5])
     assert r.scores[0].age(0) == pytest.approx(0.3, abs=1e-9)
     assert r.summary()["age_5"] == pytest.approx(0.3, abs=1e-9)
+    sync = evaluate_tracks(short, GT, thresholds=[5], mode="sync")
+    assert sync.summary()["age_5"] == pytest.approx(1.0)  # its own 0.3 s were all within 5 px
     late = line_track(3, 0.5, 1.0, 0.01)
     r = evaluate_tracks(late, GT, thresholds=[5])
     assert r.scores[0].rel_age(0) == pytest.approx(1.0)  # relative to the gt's remaining 0.5 s
@@ -104,5 +106,7 @@ def test_bad_inputs_raise():
         evaluate_tracks(GT, GT, thresholds=[0, 5])
     with pytest.raises(MetricsError, match="none"):
         evaluate_tracks(GT, np.zeros((0, 4)))
+    with pytest.raises(MetricsError, match="mode"):
+        evaluate_tracks(GT, GT, mode="async")
     with pytest.raises(MetricsError, match="radius"):
         evaluate_tracks(GT, GT, radius=0)
