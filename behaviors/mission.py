@@ -229,6 +229,7 @@ def run_mission(cfg: MissionConfig, out: str | Path, progress: Callable[[str], N
         return summary
     finally:
         world.close()
+        py_trees.blackboard.Blackboard.clear()
 
 
 def _record(rec: _Recorder, t, root, slam, world, robot, bb) -> None:

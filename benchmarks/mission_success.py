@@ -1,0 +1,95 @@
+"""Mission success over seeded random worlds, for both camera profiles.
+
+Runs ``eventbot-mission --world random --seed S`` for S in [first, first + n) with each camera profile and reports
+the success rate, sim time to detection and arrival, marker position error, standoff error and real-time factor.
+Each run's folder goes under --out (with --resume, runs whose summary.json exists are read instead of re-run).
+Last line: one JSON object.
+
+    .venv/bin/python benchmarks/mission_success.py --n 20            # 40 missions, long on a shared machine
+    .venv/bin/python benchmarks/mission_success.py --n 5 --profiles sim
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+def _stats(values) -> dict:
+    v = np.array([x for x in values if x is not None], dtype=np.float64)
+    if len(v) == 0:
+        return {"n": 0}
+    return {
+        "n": int(len(v)),
+        "mean": float(v.mean()),
+        "median": float(np.median(v)),
+        "max": float(v.max()),
+        "min": float(v.min()),
+    }
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--n", type=int, default=20, help="number of random worlds (seeds first .. first + n - 1)")
+    p.add_argument("--first-seed", type=int, default=0)
+    p.add_argument("--profiles", nargs="+", default=["sim", "real-robot"], choices=["sim", "real-robot"])
+    p.add_argument("--max-sim-time", type=float, default=300.0)
+    p.add_argument("--out", default="out/bench_mission")
+    p.add_argument("--resume", action="store_true", help="reuse runs that already have a summary.json")
+    a = p.parse_args(argv)
+
+    from behaviors.mission import MissionConfig, run_mission
+
+    out = Path(a.out)
+    results: dict[str, list[dict]] = {prof: [] for prof in a.profiles}
+    for prof in a.profiles:
+        for seed in range(a.first_seed, a.first_seed + a.n):
+            run_dir = out / prof / f"seed_{seed:03d}"
+            if a.resume and (run_dir / "summary.json").exists():
+                s = json.loads((run_dir / "summary.json").read_text())
+            else:
+                cfg = MissionConfig(
+                    world="random", seed=seed, camera_profile=prof, max_sim_time=a.max_sim_time
+                )
+                s = run_mission(cfg, run_dir)
+            results[prof].append(s)
+            err = s.get("marker_position_error_m")
+            sto = s.get("standoff_error_m")
+            print(
+                f"{prof:10s} seed {seed:3d}  {'OK  ' if s['success'] else 'FAIL'}  sim {s['sim_time_s']:6.1f} s  "
+                f"detect {s['sim_time_to_detection'] if s['sim_time_to_detection'] is not None else '-':>6}  "
+                f"marker err {err if err is None else round(err, 4)}  standoff err {sto if sto is None else round(sto, 4)}  "
+                f"RTF {s['real_time_factor']:.2f}  {'' if s['success'] else s['reason']}",
+                flush=True,
+            )
+    report = {}
+    for prof, rs in results.items():
+        ok = [r for r in rs if r["success"]]
+        report[prof] = {
+            "runs": len(rs),
+            "successes": len(ok),
+            "success_rate": len(ok) / len(rs) if rs else 0.0,
+            "sim_time_to_detection_s": _stats(r["sim_time_to_detection"] for r in rs),
+            "sim_time_to_arrival_s": _stats(r["sim_time_to_arrival"] for r in ok),
+            "marker_position_error_m": _stats(r["marker_position_error_m"] for r in ok),
+            "abs_standoff_error_m": _stats(abs(r["standoff_error_m"]) for r in ok),
+            "heading_error_deg": _stats(r["heading_error_deg"] for r in ok),
+            "slam_drift_m": _stats(r["slam_drift_m"] for r in rs),
+            "real_time_factor": _stats(r["real_time_factor"] for r in rs),
+            "failures": {r["seed"]: r["reason"] for r in rs if not r["success"]},
+        }
+        m = report[prof]
+        print(
+            f"{prof}: {m['successes']}/{m['runs']} succeeded; marker error max {m['marker_position_error_m'].get('max')}, "
+            f"|standoff error| max {m['abs_standoff_error_m'].get('max')}, RTF min {m['real_time_factor'].get('min')}"
+        )
+    print(json.dumps(report))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,61 @@
+"""One short end-to-end mission in the default world (real pybullet, OpenCV ArUco, the full tree)."""
+
+import json
+
+import pytest
+
+from behaviors.cli import main
+from behaviors.mission import MissionConfig, MissionError, run_mission
+
+KEYS = (
+    "success",
+    "reason",
+    "sim_time_to_detection",
+    "sim_time_to_arrival",
+    "marker_position_error_m",
+    "standoff_error_m",
+    "heading_error_deg",
+    "path_length_m",
+    "slam_drift_m",
+    "real_time_factor",
+)
+
+
+@pytest.mark.slow
+def test_default_world_mission_succeeds_and_writes_its_folder(tmp_path):
+    out = tmp_path / "run"
+    lines = []
+    summary = run_mission(
+        MissionConfig(world="default", seed=0, max_sim_time=150.0), out, progress=lines.append
+    )
+    assert all(k in summary for k in KEYS)
+    assert summary["success"] is True, summary["reason"]
+    assert summary["marker_position_error_m"] <= 0.05
+    assert abs(summary["standoff_error_m"]) <= 0.10
+    assert summary["heading_error_deg"] <= 10.0
+    assert 0 < summary["sim_time_to_detection"] <= summary["sim_time_to_arrival"] <= 150.0
+    assert summary["slam_drift_m"] < 0.1
+    assert summary["path_length_m"] > 3.0
+    on_disk = json.loads((out / "summary.json").read_text())
+    assert on_disk["success"] is True
+    for name in ("map.png", "map.npz", "tree.txt", "tree.dot", "ticks.jsonl", "config.json"):
+        assert (out / name).stat().st_size > 0, name
+    assert "Detect_ArUco" in (out / "tree.txt").read_text(encoding="utf-8")
+    assert list((out / "overlays").glob("*.png"))
+    assert any("explored" in s for s in lines)
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["target_id"] == 7 and cfg["dictionary"] == "DICT_4X4_50"
+
+
+def test_time_budget_fails_cleanly_with_reason(tmp_path):
+    rc = main(["--world", "default", "--max-sim-time", "2", "--out", str(tmp_path / "short"), "--quiet"])
+    assert rc == 1
+    s = json.loads((tmp_path / "short" / "summary.json").read_text())
+    assert s["success"] is False and "time budget" in s["reason"]
+    assert s["standoff_error_m"] is None
+
+
+def test_unknown_target_is_a_clear_error(tmp_path):
+    with pytest.raises(MissionError, match="not in world"):
+        run_mission(MissionConfig(world="default", target_id=42), tmp_path / "x")
+    assert main(["--world", "default", "--target-id", "42", "--out", str(tmp_path / "y")]) == 2
