@@ -81,6 +81,12 @@ class CameraConfig:
     near: float = 0.02  # m, clipping planes
     far: float = 20.0
     enabled: bool = True  # False: no frames at all (physics-only runs)
+    renderer: str = (
+        "tiny"  # "tiny": pybullet's TinyRenderer; "raster": sim.raster (static world only, ~10x faster)
+    )
+    supersample: int = (
+        1  # render s x s samples per pixel and average them (anti-aliasing, like a real sensor)
+    )
 
     def __post_init__(self):
         if self.width <= 0 or self.height <= 0:
@@ -97,6 +103,10 @@ class CameraConfig:
             )
         if not 0 <= self.dropout < 1:
             raise ValueError(f"CameraConfig: dropout must be in [0, 1), got {self.dropout}")
+        if self.renderer not in ("tiny", "raster"):
+            raise ValueError(f"CameraConfig: renderer must be 'tiny' or 'raster', got {self.renderer!r}")
+        if not (isinstance(self.supersample, int) and self.supersample >= 1):
+            raise ValueError(f"CameraConfig: supersample must be an integer >= 1, got {self.supersample!r}")
 
     @property
     def K(self) -> np.ndarray:
@@ -195,8 +205,10 @@ class _Schedule:
 
 
 class Camera:
-    def __init__(self, cfg: CameraConfig, client: int, rng: np.random.Generator):
-        self.cfg, self._client, self._rng = cfg, client, rng
+    def __init__(self, cfg: CameraConfig, client: int, rng: np.random.Generator, scene=None):
+        if cfg.renderer == "raster" and scene is None:
+            raise ValueError("Camera: the 'raster' renderer needs the scene (sim.raster.scene_from_spec)")
+        self.cfg, self._client, self._rng, self._scene = cfg, client, rng, scene
         self.K = cfg.K
         self.T_base_cam = cfg.T_base_cam
         self._schedule = _Schedule(cfg.rate_hz)
@@ -225,9 +237,7 @@ class Camera:
     def _capture(self, t: float, T_world_base: np.ndarray) -> CameraImage:
         c = self.cfg
         T_world_cam = T_world_base @ self.T_base_cam
-        r = cam.render(
-            self._client, T_world_cam, self.K, c.width, c.height, near=c.near, far=c.far, depth=c.depth
-        )
+        rgb, depth = self.render(T_world_cam)
         self.frames_rendered += 1
         latency = c.latency_s
         if c.latency_jitter_s > 0:
@@ -235,13 +245,36 @@ class Camera:
         return CameraImage(
             t=t + latency,
             stamp=t,
-            rgb=np.ascontiguousarray(r.rgb),
+            rgb=rgb,
             K=self.K.copy(),
             dist=np.zeros(5),
             T_world_cam=T_world_cam,
             T_base_cam=self.T_base_cam.copy(),
-            depth=r.depth,
+            depth=depth,
         )
+
+    def render(self, T_world_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """(rgb, depth or None) seen from ``T_world_cam`` through this camera (no noise, no schedule)."""
+        c, s = self.cfg, self.cfg.supersample
+        K, w, h = self.K, c.width * s, c.height * s
+        if s > 1:  # the same rays, s x s per pixel: pixel centre i maps to sub-pixel centre (i + 0.5) s - 0.5
+            K = K.copy()
+            K[0, 0], K[1, 1] = K[0, 0] * s, K[1, 1] * s
+            K[0, 2], K[1, 2] = (K[0, 2] + 0.5) * s - 0.5, (K[1, 2] + 0.5) * s - 0.5
+        if c.renderer == "raster":
+            from sim import raster
+
+            rgb, depth = raster.render(self._scene, T_world_cam, K, w, h, c.near, c.far)
+            depth = np.minimum(depth, np.float32(c.far)) if c.depth else None
+        else:
+            r = cam.render(self._client, T_world_cam, K, w, h, near=c.near, far=c.far, depth=c.depth)
+            rgb, depth = r.rgb, r.depth
+        if s > 1:
+            rgb = rgb.reshape(c.height, s, c.width, s, 3).mean(axis=(1, 3)).round().astype(np.uint8)
+            depth = (
+                None if depth is None else depth[s // 2 :: s, s // 2 :: s].copy()
+            )  # the centre sample (odd s)
+        return np.ascontiguousarray(rgb), depth
 
 
 class Lidar:

@@ -28,6 +28,8 @@ from sim.sensors import (
 )
 from sim.world_random import random_world_spec
 from sim.world_spec import (
+    FLOOR_COLORS,
+    FLOOR_TILE,
     MarkerBox,
     MarkerSpec,
     WorldFileError,
@@ -53,8 +55,6 @@ __all__ = [
 ]
 
 PHYSICS_HZ = 240  # pybullet's default time step
-_FLOOR_TILE = 1.0  # m, checkerboard floor: visual texture for the cameras
-_FLOOR_COLORS = ((0.62, 0.6, 0.56), (0.52, 0.5, 0.47))
 
 
 class World:
@@ -110,7 +110,12 @@ class World:
                 self.markers.append(self._build_marker(b, m))
         self.start_pose = spec.robot_start
         self.robot = Robot(self.client, Path(self._tmp.name), spec.robot_start, robot)
-        self.camera = Camera(self.camera_config, self.client, self.rng)
+        scene = None
+        if self.camera_config.renderer == "raster":
+            from sim.raster import scene_from_spec
+
+            scene = scene_from_spec(spec, FLOOR_TILE)
+        self.camera = Camera(self.camera_config, self.client, self.rng, scene)
         self.lidar = Lidar(self.lidar_config, self.client, self.rng)
         self.odometry = WheelOdometry(
             self.odometry_config,
@@ -204,8 +209,8 @@ class World:
         floor = self._body(col, -1, [(x0 + x1) / 2, (y0 + y1) / 2, -0.05])
         pb.changeDynamics(floor, -1, lateralFriction=1.0, physicsClientId=c)
         self.floor = floor
-        s = _FLOOR_TILE
-        vis = [self._box_visual([s / 2, s / 2, 0.001], color) for color in _FLOOR_COLORS]
+        s = FLOOR_TILE
+        vis = [self._box_visual([s / 2, s / 2, 0.001], color) for color in FLOOR_COLORS]
         for i in range(math.ceil((x1 - x0) / s)):
             for j in range(math.ceil((y1 - y0) / s)):
                 self._body(-1, vis[(i + j) % 2], [x0 + (i + 0.5) * s, y0 + (j + 0.5) * s, -0.001])

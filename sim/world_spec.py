@@ -18,6 +18,8 @@ from sim.markers import DICTIONARIES, dictionary_size, face_frame
 
 WORLDS_DIR = Path(__file__).with_name("worlds")
 FACES = ("+x", "-x", "+y", "-y")
+FLOOR_TILE = 1.0  # m, checkerboard floor: visual texture for the cameras
+FLOOR_COLORS = ((0.62, 0.6, 0.56), (0.52, 0.5, 0.47))
 MARKER_STANDOFF = 0.002  # m, the textured quad floats this far in front of its face (no depth fighting)
 
 

@@ -9,8 +9,8 @@ import pytest
 
 from sim import camera as cam
 from sim.sensors import CameraConfig, CameraImage, LidarConfig, LidarScan, Odometry, camera_profile
-from sim.world import World, WorldSpec
-from sim.world_spec import Wall
+from sim.world import World, WorldSpec, load_world_spec
+from sim.world_spec import Obstacle, Wall
 
 SMALL = CameraConfig(width=160, height=120)
 
@@ -25,32 +25,43 @@ def of_type(readings, kind):
     return [r for r in readings if isinstance(r, kind)]
 
 
-def test_known_points_render_where_the_exposed_intrinsics_project_them():
-    cfg = CameraConfig(width=320, height=240, rate_hz=10.0)
-    with World(spec_with(), camera=cfg) as world:
+@pytest.mark.parametrize(("renderer", "supersample"), [("tiny", 1), ("raster", 1), ("raster", 3)])
+def test_known_points_render_where_the_exposed_intrinsics_project_them(renderer, supersample):
+    # thin fronto-parallel squares of pure colours standing on the floor: the centroid of each one's image is the
+    # image of the centre of its front face
+    colors = {(1.0, 0.0, 0.0): (2.0, 0.35), (0.0, 1.0, 0.0): (1.6, -0.5), (0.0, 0.0, 1.0): (2.5, 0.1)}
+    obstacles = tuple(Obstacle("box", x, y, 0.0, (0.002, 0.06, 0.06), c) for c, (x, y) in colors.items())
+    spec = dataclasses.replace(spec_with(), obstacles=obstacles)
+    cfg = CameraConfig(width=320, height=240, rate_hz=10.0, renderer=renderer, supersample=supersample)
+    with World(spec, camera=cfg) as world:
         world.step(0.5)  # at rest
         T_world_cam = world.robot.T_world_base() @ world.camera.T_base_cam
-        # fronto-parallel thin squares (their image centroid is the image of their centre), pure colours
-        points = {(1, 0, 0): (2.0, 0.35, 0.55), (0, 1, 0): (1.6, -0.5, 0.12), (0, 0, 1): (2.5, 0.1, 0.3)}
-        for color, p in points.items():
-            vis = pb.createVisualShape(
-                pb.GEOM_BOX,
-                halfExtents=[0.001, 0.03, 0.03],
-                rgbaColor=[*color, 1],
-                physicsClientId=world.client,
-            )
-            pb.createMultiBody(0, -1, vis, p, physicsClientId=world.client)
         img = of_type(world.step(0.1), CameraImage)[-1]
     assert np.allclose(img.T_world_cam, T_world_cam, atol=1e-6)  # the robot did not move
     rgb = img.rgb.astype(int)
-    for color, p in points.items():
-        c = np.argmax(color)
-        mask = (rgb[:, :, c] > 80) & (np.delete(rgb, c, axis=2).max(axis=2) < 30)
-        assert mask.sum() > 20
-        v, u = np.nonzero(mask)
-        uv, depth = cam.project(img.K, img.T_world_cam, np.array([p]))
+    for color, (x, y) in colors.items():
+        c = int(np.argmax(color))
+        # how much the colour stands out of the grey background: proportional to the square's pixel coverage
+        excess = np.clip(rgb[:, :, c] - np.delete(rgb, c, axis=2).max(axis=2), 0, None)
+        v, u = np.nonzero(excess > 10)
+        assert len(u) > 20
+        w = excess[v, u]
+        uv, depth = cam.project(img.K, img.T_world_cam, np.array([[x - 0.001, y, 0.03]]))
         assert depth[0] > 0
-        assert np.hypot(u.mean() - uv[0, 0], v.mean() - uv[0, 1]) < 1.0
+        assert np.hypot(np.average(u, weights=w) - uv[0, 0], np.average(v, weights=w) - uv[0, 1]) < 1.0
+
+
+def test_raster_and_tiny_renderers_see_the_same_geometry():
+    spec = load_world_spec("default")
+    out = {}
+    for renderer in ("tiny", "raster"):
+        cfg = CameraConfig(width=160, height=120, depth=True, renderer=renderer)
+        with World(spec, camera=cfg, lidar=LidarConfig(enabled=False)) as world:
+            views = (((1.0, 1.2), (2.0, 1.7)), ((5.5, 5.0), (6.2, 6.5)), ((2.0, 5.0), (1.0, 4.0)))
+            out[renderer] = [world.camera.render(cam.look_at([*a, 0.3], [*b, 0.3]))[1] for a, b in views]
+    for a, b in zip(out["tiny"], out["raster"]):
+        assert a.shape == b.shape == (120, 160)
+        assert np.mean(np.abs(a - b) < 0.01) > 0.99  # boxes and walls are exact; cylinders are tessellated
 
 
 def test_intrinsics_follow_the_field_of_view():
@@ -163,5 +174,9 @@ def test_camera_config_rejects_bad_values():
         CameraConfig(latency_s=0.1, latency_jitter_s=0.2)
     with pytest.raises(ValueError, match="unknown camera profile"):
         camera_profile("fast")
+    with pytest.raises(ValueError, match="renderer"):
+        CameraConfig(renderer="egl")
+    with pytest.raises(ValueError, match="supersample"):
+        CameraConfig(supersample=0)
     with pytest.raises(ValueError, match="range_min"):
         LidarConfig(range_min=9.0)

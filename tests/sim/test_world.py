@@ -28,18 +28,23 @@ def detect(rgb, dictionary):
 
 # ---------------------------------------------------------------------------------------------------- markers
 @pytest.mark.parametrize(
-    ("dictionary", "marker_id", "box_yaw_deg", "face"),
+    ("dictionary", "marker_id", "box_yaw_deg", "face", "renderer"),
     [
-        ("DICT_ARUCO_ORIGINAL", 13, 180.0, "+x"),
-        ("DICT_4X4_50", 42, 30.0, "-y"),
-        ("DICT_4X4_50", 3, -90.0, "+y"),
+        ("DICT_ARUCO_ORIGINAL", 13, 180.0, "+x", "tiny"),
+        ("DICT_4X4_50", 42, 30.0, "-y", "tiny"),
+        ("DICT_4X4_50", 3, -90.0, "+y", "tiny"),
+        ("DICT_ARUCO_ORIGINAL", 13, 180.0, "+x", "raster"),
+        ("DICT_4X4_50", 42, 30.0, "-y", "raster"),
     ],
 )
-def test_rendered_marker_is_detected_with_its_id_and_corner_order(dictionary, marker_id, box_yaw_deg, face):
+def test_rendered_marker_is_detected_with_its_id_and_corner_order(
+    dictionary, marker_id, box_yaw_deg, face, renderer
+):
     m = MarkerSpec(dictionary, marker_id, side=0.18, face=face, height=0.3, quiet_zone=0.03)
     box = MarkerBox(0.0, 0.0, math.radians(box_yaw_deg), (0.4, 0.4, 0.5), markers=(m,))
     spec = WorldSpec("marker", marker_boxes=(box,), robot_start=(-3.0, -3.0, 0.0))
-    with World(spec, camera=CameraConfig(width=320, height=240), lidar=QUIET_LIDAR) as world:
+    cfg = CameraConfig(width=320, height=240, renderer=renderer)
+    with World(spec, camera=cfg, lidar=QUIET_LIDAR) as world:
         info = world.markers[0]
         assert (info.dictionary, info.id, info.size) == (dictionary, marker_id, 0.18)
         T_wm = info.T_world_marker
@@ -48,7 +53,7 @@ def test_rendered_marker_is_detected_with_its_id_and_corner_order(dictionary, ma
         eye = T_wm[:3, 3] + 1.2 * T_wm[:3, 2] + 0.3 * T_wm[:3, 0] + np.array([0, 0, 0.1])
         T_world_cam = cam.look_at(eye, T_wm[:3, 3])
         K = world.camera.K
-        rgb = cam.render(world.client, T_world_cam, K, 320, 240).rgb
+        rgb, _ = world.camera.render(T_world_cam)
     found = detect(rgb, dictionary)
     assert list(found) == [marker_id]
     expected, _ = cam.project(K, T_world_cam, info.corners_world())  # TL, TR, BR, BL

@@ -1,0 +1,278 @@
+"""A fast software rasteriser for the static world (numba), an alternative to pybullet's TinyRenderer.
+
+It draws the triangles of the world built from a :class:`WorldSpec` (floor tiles, walls, obstacles, marker boxes and
+textured marker quads) through an OpenCV pinhole ``K``: pixel (u, v) is sampled at its centre, integer coordinates,
+exactly as :func:`sim.camera.project` maps points; depth is metric along the optical axis; textures are sampled
+perspective-correctly (nearest texel). Shading is flat: base colour x (ambient + diffuse x max(0, n . light)).
+Moving bodies (the robot itself) are not drawn: the forward camera never sees its own robot.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from sim.markers import marker_texture
+from sim.world_spec import FLOOR_COLORS, FLOOR_TILE, WorldSpec, marker_pose
+
+LIGHT = np.array([0.4, 0.25, 0.88]) / np.linalg.norm([0.4, 0.25, 0.88])  # walls facing different ways differ
+AMBIENT, DIFFUSE = 0.55, 0.45
+BACKGROUND = (255, 255, 255)  # the sky, as TinyRenderer's
+_CYLINDER_SEGMENTS = 24
+
+
+@dataclass(frozen=True, eq=False)
+class Scene:
+    tris: np.ndarray  # N x 3 x 3 world vertices, counter-clockwise seen from outside
+    normals: np.ndarray  # N x 3 outward unit normals
+    colors: np.ndarray  # N x 3 float, shaded, 0..255
+    tex_id: np.ndarray  # N int32, -1: flat colour
+    tex_rc: np.ndarray  # N x 3 x 2 float (row, col) texel coordinates of the vertices
+    textures: np.ndarray  # T x S x S uint8 grey (padded)
+
+
+class _Builder:
+    def __init__(self):
+        self.tris, self.normals, self.colors, self.tex, self.rc = [], [], [], [], []
+        self.textures: list[np.ndarray] = []
+
+    def quad(self, a, b, c, d, color, tex=-1, rc=None):
+        """Quad a b c d, counter-clockwise seen from the side it faces."""
+        a, b, c, d = (np.asarray(p, dtype=np.float64) for p in (a, b, c, d))
+        n = np.cross(b - a, c - a)
+        n /= np.linalg.norm(n)
+        shade = AMBIENT + DIFFUSE * max(0.0, float(n @ LIGHT))
+        col = np.asarray(color, dtype=np.float64) * 255.0 * shade
+        rc = rc if rc is not None else np.zeros((4, 2))
+        for tri, r in (((a, b, c), rc[[0, 1, 2]]), ((a, c, d), rc[[0, 2, 3]])):
+            self.tris.append(np.stack(tri))
+            self.normals.append(n)
+            self.colors.append(col if tex < 0 else np.full(3, 255.0 * shade))
+            self.tex.append(tex)
+            self.rc.append(r)
+
+    def box(self, cx, cy, cz, hx, hy, hz, yaw, color, faces=("+x", "-x", "+y", "-y", "+z")):
+        c, s = math.cos(yaw), math.sin(yaw)
+        R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        o = np.array([cx, cy, cz])
+
+        def p(x, y, z):
+            return o + R @ np.array([x * hx, y * hy, z * hz])
+
+        quads = {
+            "+x": (p(1, -1, -1), p(1, 1, -1), p(1, 1, 1), p(1, -1, 1)),
+            "-x": (p(-1, 1, -1), p(-1, -1, -1), p(-1, -1, 1), p(-1, 1, 1)),
+            "+y": (p(1, 1, -1), p(-1, 1, -1), p(-1, 1, 1), p(1, 1, 1)),
+            "-y": (p(-1, -1, -1), p(1, -1, -1), p(1, -1, 1), p(-1, -1, 1)),
+            "+z": (p(-1, -1, 1), p(1, -1, 1), p(1, 1, 1), p(-1, 1, 1)),
+        }
+        for f in faces:
+            self.quad(*quads[f], color)
+
+    def cylinder(self, cx, cy, r, h, color):
+        n = _CYLINDER_SEGMENTS
+        angles = np.linspace(0.0, 2 * math.pi, n + 1)
+        rim = [(cx + r * math.cos(a), cy + r * math.sin(a)) for a in angles]
+        for (x0, y0), (x1, y1) in zip(rim[:-1], rim[1:]):
+            self.quad((x0, y0, 0.0), (x1, y1, 0.0), (x1, y1, h), (x0, y0, h), color)
+        top = np.array([cx, cy, h])
+        shade = AMBIENT + DIFFUSE * float(LIGHT[2])
+        for (x0, y0), (x1, y1) in zip(rim[:-1], rim[1:]):
+            self.tris.append(np.stack([top, (x0, y0, h), (x1, y1, h)]))
+            self.normals.append(np.array([0.0, 0.0, 1.0]))
+            self.colors.append(np.asarray(color) * 255.0 * shade)
+            self.tex.append(-1)
+            self.rc.append(np.zeros((3, 2)))
+
+    def build(self) -> Scene:
+        size = max([t.shape[0] for t in self.textures] + [1])
+        textures = np.full((max(len(self.textures), 1), size, size), 255, dtype=np.uint8)
+        for i, t in enumerate(self.textures):
+            textures[i, : t.shape[0], : t.shape[1]] = t
+        return Scene(
+            np.asarray(self.tris, dtype=np.float64).reshape(-1, 3, 3),
+            np.asarray(self.normals, dtype=np.float64).reshape(-1, 3),
+            np.asarray(self.colors, dtype=np.float64).reshape(-1, 3),
+            np.asarray(self.tex, dtype=np.int32),
+            np.asarray(self.rc, dtype=np.float64).reshape(-1, 3, 2),
+            textures,
+        )
+
+
+def scene_from_spec(spec: WorldSpec, floor_tile: float = FLOOR_TILE) -> Scene:
+    """The static triangles of a world, as the pybullet world draws them."""
+    b = _Builder()
+    xmin, ymin, xmax, ymax = spec.bounds
+    x0, y0, x1, y1 = math.floor(xmin) - 1, math.floor(ymin) - 1, math.ceil(xmax) + 1, math.ceil(ymax) + 1
+    for i in range(math.ceil((x1 - x0) / floor_tile)):
+        for j in range(math.ceil((y1 - y0) / floor_tile)):
+            xa, ya = x0 + i * floor_tile, y0 + j * floor_tile
+            xb, yb = xa + floor_tile, ya + floor_tile
+            b.quad((xa, ya, 0), (xb, ya, 0), (xb, yb, 0), (xa, yb, 0), FLOOR_COLORS[(i + j) % 2])
+    for w in spec.walls:
+        ux, uy = (w.end[0] - w.start[0]) / w.length, (w.end[1] - w.start[1]) / w.length
+        for a, e in w.solid_spans():
+            a -= w.thickness / 2 if a <= 1e-9 else 0.0
+            e += w.thickness / 2 if e >= w.length - 1e-9 else 0.0
+            m = (a + e) / 2
+            b.box(
+                w.start[0] + ux * m,
+                w.start[1] + uy * m,
+                w.height / 2,
+                (e - a) / 2,
+                w.thickness / 2,
+                w.height / 2,
+                math.atan2(uy, ux),
+                w.color,
+            )
+    for o in spec.obstacles:
+        if o.shape == "cylinder":
+            b.cylinder(o.x, o.y, o.size[0] / 2, o.size[2], o.color)
+        else:
+            b.box(o.x, o.y, o.size[2] / 2, o.size[0] / 2, o.size[1] / 2, o.size[2] / 2, o.yaw, o.color)
+    for box in spec.marker_boxes:
+        b.box(
+            box.x,
+            box.y,
+            box.size[2] / 2,
+            box.size[0] / 2,
+            box.size[1] / 2,
+            box.size[2] / 2,
+            box.yaw,
+            box.color,
+        )
+        for m in box.markers:
+            img, _ = marker_texture(m.dictionary, m.id, m.side, m.quiet_zone)
+            tex = len(b.textures)
+            b.textures.append(img)
+            T = marker_pose(box, m)
+            h = m.side / 2 + m.quiet_zone
+            corners = [
+                T[:3, :3] @ np.array([x, y, 0.0]) + T[:3, 3] for x, y in ((-h, -h), (h, -h), (h, h), (-h, h))
+            ]
+            S = img.shape[0]
+            rc = np.array([[S, 0.0], [S, S], [0.0, S], [0.0, 0.0]])  # (row, col) of BL, BR, TR, TL
+            b.quad(*corners, (1.0, 1.0, 1.0), tex, rc)
+    return b.build()
+
+
+@njit(cache=True)
+def _clip_near(cam_tris, rc, near):
+    """Clip camera-frame triangles against z = near; returns (tris, rc, source index)."""
+    n = cam_tris.shape[0]
+    out = np.empty((2 * n, 3, 3))
+    out_rc = np.empty((2 * n, 3, 2))
+    src = np.empty(2 * n, dtype=np.int64)
+    k = 0
+    poly = np.empty((4, 3))
+    prc = np.empty((4, 2))
+    for i in range(n):
+        m = 0
+        for j in range(3):
+            a, b = cam_tris[i, j], cam_tris[i, (j + 1) % 3]
+            ra, rb = rc[i, j], rc[i, (j + 1) % 3]
+            ina, inb = a[2] >= near, b[2] >= near
+            if ina:
+                poly[m] = a
+                prc[m] = ra
+                m += 1
+            if ina != inb:
+                t = (near - a[2]) / (b[2] - a[2])
+                poly[m] = a + t * (b - a)
+                prc[m] = ra + t * (rb - ra)
+                m += 1
+        for j in range(1, m - 1):
+            out[k, 0], out[k, 1], out[k, 2] = poly[0], poly[j], poly[j + 1]
+            out_rc[k, 0], out_rc[k, 1], out_rc[k, 2] = prc[0], prc[j], prc[j + 1]
+            src[k] = i
+            k += 1
+    return out[:k], out_rc[:k], src[:k]
+
+
+@njit(cache=True)
+def _raster(tris, rc, colors, tex_id, textures, fx, fy, cx, cy, rgb, depth):
+    H, W = depth.shape
+    for i in range(tris.shape[0]):
+        iz0, iz1, iz2 = 1.0 / tris[i, 0, 2], 1.0 / tris[i, 1, 2], 1.0 / tris[i, 2, 2]
+        u0, v0 = fx * tris[i, 0, 0] * iz0 + cx, fy * tris[i, 0, 1] * iz0 + cy
+        u1, v1 = fx * tris[i, 1, 0] * iz1 + cx, fy * tris[i, 1, 1] * iz1 + cy
+        u2, v2 = fx * tris[i, 2, 0] * iz2 + cx, fy * tris[i, 2, 1] * iz2 + cy
+        area = (u1 - u0) * (v2 - v0) - (v1 - v0) * (u2 - u0)
+        if abs(area) < 1e-12:
+            continue
+        xa = max(0, int(math.ceil(min(u0, u1, u2))))
+        xb = min(W - 1, int(math.floor(max(u0, u1, u2))))
+        ya = max(0, int(math.ceil(min(v0, v1, v2))))
+        yb = min(H - 1, int(math.floor(max(v0, v1, v2))))
+        if xa > xb or ya > yb:
+            continue
+        inv = 1.0 / area
+        t = tex_id[i]
+        for py in range(ya, yb + 1):
+            for px in range(xa, xb + 1):
+                w0 = ((u1 - px) * (v2 - py) - (v1 - py) * (u2 - px)) * inv
+                w1 = ((u2 - px) * (v0 - py) - (v2 - py) * (u0 - px)) * inv
+                w2 = 1.0 - w0 - w1
+                if w0 < 0.0 or w1 < 0.0 or w2 < 0.0:
+                    continue
+                iz = w0 * iz0 + w1 * iz1 + w2 * iz2
+                z = 1.0 / iz
+                if z >= depth[py, px]:
+                    continue
+                depth[py, px] = z
+                if t < 0:
+                    rgb[py, px, 0] = colors[i, 0]
+                    rgb[py, px, 1] = colors[i, 1]
+                    rgb[py, px, 2] = colors[i, 2]
+                else:
+                    r = (w0 * rc[i, 0, 0] * iz0 + w1 * rc[i, 1, 0] * iz1 + w2 * rc[i, 2, 0] * iz2) * z
+                    c = (w0 * rc[i, 0, 1] * iz0 + w1 * rc[i, 1, 1] * iz1 + w2 * rc[i, 2, 1] * iz2) * z
+                    S = textures.shape[1]
+                    ri = min(max(int(r), 0), S - 1)
+                    ci = min(max(int(c), 0), S - 1)
+                    g = textures[t, ri, ci] / 255.0
+                    rgb[py, px, 0] = colors[i, 0] * g
+                    rgb[py, px, 1] = colors[i, 1] * g
+                    rgb[py, px, 2] = colors[i, 2] * g
+
+
+def render(
+    scene: Scene,
+    T_world_cam: np.ndarray,
+    K: np.ndarray,
+    width: int,
+    height: int,
+    near: float = 0.02,
+    far: float = 20.0,
+):
+    """(rgb H x W x 3 uint8, depth H x W float32 metres, inf where nothing) of the scene seen through ``K``."""
+    T_cam_world = np.linalg.inv(T_world_cam)
+    eye = T_world_cam[:3, 3]
+    # back faces and what lies beyond the far plane are dropped before clipping
+    facing = np.einsum("ij,ij->i", scene.normals, scene.tris[:, 0, :] - eye) < 0.0
+    idx = np.nonzero(facing)[0]
+    cam = scene.tris[idx] @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
+    keep = (cam[:, :, 2].max(axis=1) > near) & (cam[:, :, 2].min(axis=1) < far)
+    idx, cam = idx[keep], cam[keep]
+    tris, rc, src = _clip_near(np.ascontiguousarray(cam), np.ascontiguousarray(scene.tex_rc[idx]), near)
+    src = idx[src]
+    rgb = np.empty((height, width, 3), dtype=np.uint8)
+    rgb[:] = BACKGROUND
+    depth = np.full((height, width), np.inf, dtype=np.float64)
+    _raster(
+        tris,
+        rc,
+        scene.colors[src],
+        scene.tex_id[src],
+        scene.textures,
+        float(K[0, 0]),
+        float(K[1, 1]),
+        float(K[0, 2]),
+        float(K[1, 2]),
+        rgb,
+        depth,
+    )
+    return rgb, depth.astype(np.float32)
