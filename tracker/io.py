@@ -27,7 +27,7 @@ import numpy as np
 
 from tracker.events import EVENT_DTYPE, EventFormatError, validate_events
 
-CHUNK_BYTES = 32 << 20
+CHUNK_BYTES = 8 << 20
 _CACHE_VERSION = 1
 
 # parser status codes
@@ -178,8 +178,8 @@ def _parse_events_chunk(
         end = j
         if end > i and buf[end - 1] == 13:
             end -= 1
-        vals = np.zeros(4)
-        isint = np.zeros(4, dtype=np.bool_)
+        v0 = v1 = v2 = v3 = 0.0
+        i1 = i2 = True
         nf = 0
         p = i
         while True:
@@ -192,8 +192,14 @@ def _parse_events_chunk(
             v, p2, ok, is_int = _parse_number(buf, p, end)
             if not ok or (p2 < end and not (buf[p2] == 32 or buf[p2] == 9 or buf[p2] == 44)):
                 return k, line, _NUMBER, line, i, t_prev, unsorted
-            vals[nf] = v
-            isint[nf] = is_int
+            if nf == 0:
+                v0 = v
+            elif nf == 1:
+                v1, i1 = v, is_int
+            elif nf == 2:
+                v2, i2 = v, is_int
+            else:
+                v3 = v
             nf += 1
             p = p2
         if nf == 0:  # blank line
@@ -201,7 +207,7 @@ def _parse_events_chunk(
             continue
         if nf != 4:
             return k, line, _COLUMNS, line, i, t_prev, unsorted
-        t = vals[0]
+        t = v0
         if t < 0:
             return k, line, _NEGATIVE_T, line, i, t_prev, unsorted
         if t < t_prev:
@@ -210,13 +216,13 @@ def _parse_events_chunk(
             unsorted += 1
         else:
             t_prev = t
-        x = vals[1]
-        y = vals[2]
-        if not isint[1] or not isint[2] or x < 0 or y < 0 or x > 65535 or y > 65535:
+        x = v1
+        y = v2
+        if not i1 or not i2 or x < 0 or y < 0 or x > 65535 or y > 65535:
             return k, line, _RANGE, line, i, t_prev, unsorted
         if (width > 0 and x >= width) or (height > 0 and y >= height):
             return k, line, -1, line, i, t_prev, unsorted
-        pv = vals[3]
+        pv = v3
         if pv != 0.0 and pv != 1.0 and pv != -1.0:
             return k, line, _POLARITY, line, i, t_prev, unsorted
         out_t[k] = t
@@ -253,32 +259,29 @@ def parse_events_txt(
     if n_max == 0:
         raise DatasetError(f"{path}: the events file is empty (expected lines 't x y p')")
     ev = np.empty(n_max, dtype=EVENT_DTYPE)
-    out_t, out_x, out_y, out_p = (np.ascontiguousarray(np.empty(n_max, ev.dtype[f])) for f in "txyp")
     w, h = sensor_size if sensor_size else (0, 0)
     k, line, t_prev, unsorted_total = 0, 0, -np.inf, 0
-    buf = np.empty(CHUNK_BYTES + 1, dtype=np.uint8)
-    carry = b""
+    buf = np.empty(CHUNK_BYTES, dtype=np.uint8)
+    carry = 0  # bytes of an unfinished line kept at the start of buf
     with open(path, "rb") as f:
         while True:
-            data = f.read(CHUNK_BYTES - len(carry))
-            eof = not data
-            block = carry + data
-            if not block:
+            got = f.readinto(memoryview(buf)[carry:])
+            nb = carry + got
+            eof = got == 0
+            if nb == 0:
                 break
-            if not eof:
-                cut = block.rfind(b"\n") + 1
-                if cut == 0:
-                    if len(block) >= CHUNK_BYTES:
-                        raise DatasetError(f"{path}: line {line + 1}: a line longer than {CHUNK_BYTES} bytes")
-                    carry = block
-                    continue
-                carry, block = block[cut:], block[:cut]
+            if eof:
+                cut = nb
             else:
-                carry = b""
-            nb = len(block)
-            buf[:nb] = np.frombuffer(block, dtype=np.uint8)
+                nl = np.flatnonzero(buf[:nb] == 10)
+                if nl.size == 0:
+                    if nb >= CHUNK_BYTES:
+                        raise DatasetError(f"{path}: line {line + 1}: a line longer than {CHUNK_BYTES} bytes")
+                    carry = nb
+                    continue
+                cut = int(nl[-1]) + 1
             k, line, status, bad_line, _, t_prev, unsorted = _parse_events_chunk(
-                buf, nb, out_t, out_x, out_y, out_p, k, line, t_prev, w, h, sort
+                buf, cut, ev["t"], ev["x"], ev["y"], ev["p"], k, line, t_prev, w, h, sort
             )
             unsorted_total += unsorted
             if status == -1:
@@ -289,11 +292,11 @@ def parse_events_txt(
                 raise DatasetError(f"{path}: line {bad_line}: {_MESSAGES[status]}")
             if eof:
                 break
+            carry = nb - cut
+            buf[:carry] = buf[cut:nb]
     if k == 0:
         raise DatasetError(f"{path}: the events file has no events (expected lines 't x y p')")
-    ev = np.empty(k, dtype=EVENT_DTYPE)
-    ev["t"], ev["x"], ev["y"], ev["p"] = out_t[:k], out_x[:k], out_y[:k], out_p[:k]
-    del out_t, out_x, out_y, out_p
+    ev = ev[:k]
     if unsorted_total:
         ev = ev[np.argsort(ev["t"], kind="stable")]
     return ev, unsorted_total
