@@ -3,9 +3,9 @@
 Detection is OpenCV's ``cv2.aruco.ArucoDetector``; the pose of each marker comes from
 ``cv2.solvePnPGeneric(..., SOLVEPNP_IPPE_SQUARE)``, which returns the two poses a planar square admits (the true one and
 its mirror about the line of sight). Both are kept. The one reported is the one with the lower reprojection error
-when that error is clearly lower (ratio below ``ArucoConfig.ambiguity_ratio``); otherwise, in a sequence, the one whose
-rotation is closer to the previous pose of the same id (state the detector holds; :meth:`ArucoDetector.reset` clears
-it), and only failing that the lower error.
+when that error is decisively lower (ratio below ``ArucoConfig.decisive_ratio``); otherwise, in a sequence, the one
+whose rotation is closer to the previous pose of the same id (state the detector holds; :meth:`ArucoDetector.reset`
+clears it), and only failing that the lower error.
 
 Frames: ``T_cam_marker`` maps marker coordinates to the OpenCV camera frame (x right, y down, z forward). The marker
 frame is OpenCV's ArUco one: origin at the centre, x to the right and y up on the printed face, z out of the face.
@@ -98,9 +98,10 @@ class ArucoConfig:
     # cornerSubPix is biased at the convex corner of a square; see benchmarks/aruco_accuracy.py for the figures.
     edge_refinement: bool = True
     edge_iterations: int = 2
-    # Ambiguity: a lower/higher reprojection-error ratio below this trusts the lower error (IPPE, Collins & Bartoli
-    # 2014, pick by error when clearly lower); above it, the previous pose of the same id decides.
-    ambiguity_ratio: float = 0.6
+    # Ambiguity: below this ratio of the lower to the higher reprojection error, the error decides even against the
+    # previous pose; above it, the solution consistent with the previous pose of the same id wins. In the simulator
+    # sweep (benchmarks/aruco_accuracy.py) every wrong lowest-error pick had a ratio >= 0.26, right ones any ratio.
+    decisive_ratio: float = 0.2
     # Previous pose kept per id for this long (seconds of the ``t`` passed to detect; when t is None, until reset()).
     track_max_age: float = 1.0
     # A previous pose only decides when one solution is within this rotation of it (degrees).
@@ -118,8 +119,8 @@ class ArucoConfig:
             )
         if self.marker_size is not None and not self.marker_size > 0:
             raise ArucoError(f"marker_size must be positive metres or None, got {self.marker_size}")
-        if not 0.0 < self.ambiguity_ratio <= 1.0:
-            raise ArucoError(f"ambiguity_ratio must be in (0, 1], got {self.ambiguity_ratio}")
+        if not 0.0 < self.decisive_ratio <= 1.0:
+            raise ArucoError(f"decisive_ratio must be in (0, 1], got {self.decisive_ratio}")
         if self.edge_iterations < 0:
             raise ArucoError(f"edge_iterations must be >= 0, got {self.edge_iterations}")
         if self.subpix_window < 1:
@@ -153,7 +154,9 @@ class MarkerDetection:
     reprojection_error: float | None = None  # px, RMS, of the chosen solution
     ambiguity_ratio: float | None = None  # chosen / other reprojection error: near 0 clear, near 1 ambiguous
     alternatives: tuple[PoseSolution, ...] = ()  # the other IPPE solution(s)
-    choice: str | None = None  # how the solution was chosen: "error", "previous", "error-ambiguous"
+    # how the solution was chosen: "error" (lowest reprojection error, decisively or agreeing with the previous pose),
+    # "previous" (the previous pose of this id overrode the lower error), "error-ambiguous" (lowest error, no memory)
+    choice: str | None = None
     area: float = 0.0  # px^2
     min_side: float = 0.0  # px
     skew_deg: float = 0.0  # largest deviation of a corner angle from 90 degrees
@@ -393,13 +396,13 @@ class ArucoDetector:
         if not sols:
             return det
         cfg = self.config
-        best = sols[0]
+        best = sols[0]  # lowest reprojection error
         ratio = 0.0
         if len(sols) > 1:
             e0, e1 = sols[0].reprojection_error, sols[1].reprojection_error
             ratio = float(e0 / e1) if e1 > 0 else 1.0
         choice = "error"
-        if ratio >= cfg.ambiguity_ratio:
+        if ratio >= cfg.decisive_ratio:
             choice = "error-ambiguous"
             prev = self._previous.get(det.id)
             fresh = prev is not None and (
@@ -409,7 +412,7 @@ class ArucoDetector:
                 angles = [rotation_angle_deg(prev[1], s.T_cam_marker[:3, :3]) for s in sols]
                 k = int(np.argmin(angles))
                 if angles[k] <= cfg.track_max_angle_deg:
-                    best, choice = sols[k], "previous"
+                    best, choice = sols[k], ("error" if k == 0 else "previous")
         self._previous[det.id] = (det.t, best.T_cam_marker[:3, :3].copy())
         others = tuple(s for s in sols if s is not best)
         other_err = others[0].reprojection_error if others else 0.0

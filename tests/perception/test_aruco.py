@@ -223,7 +223,7 @@ def test_previous_pose_resolves_the_ambiguity():
     """With every frame treated as ambiguous, the solution nearer the previous pose of the same id wins."""
     T = pose(1.5, 12.0, 4.0)
     corners = true_corners(T) + np.random.default_rng(0).normal(0.0, 0.02, (4, 2))
-    det = ArucoDetector(ArucoConfig(marker_size=SIZE, ambiguity_ratio=1e-9), CAM)
+    det = ArucoDetector(ArucoConfig(marker_size=SIZE, decisive_ratio=1e-9), CAM)
     first = det.from_corners(7, corners, t=0.0)
     assert first.choice == "error-ambiguous"
     assert rotation_angle_deg(first.T_cam_marker[:3, :3], T[:3, :3]) < 1.0
@@ -246,7 +246,7 @@ def test_clear_error_ratio_overrides_the_previous_pose():
     corners = true_corners(T)
     det = ArucoDetector(ArucoConfig(marker_size=SIZE), CAM)
     first = det.from_corners(7, corners, t=0.0)
-    assert first.choice == "error" and first.ambiguity_ratio < 0.6
+    assert first.choice == "error" and first.ambiguity_ratio < 0.2
     mirror = first.alternatives[0].T_cam_marker
     det.reset()
     det.from_corners(7, true_corners(mirror), t=0.0)
