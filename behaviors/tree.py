@@ -26,18 +26,14 @@ from dataclasses import dataclass, field
 import py_trees
 
 from behaviors.frontiers import CoverageConfig, FrontierConfig
+from behaviors.navigation import ExploreFrontiers, InspectSurfaces, NavConfig, NavigateToGoal, Recover
 from behaviors.nodes import (
     CameraCoverageUpdate,
     ComputeStandoffGoal,
     Confirm,
     DetectAruco,
     DetectionConfig,
-    ExploreFrontiers,
-    InspectSurfaces,
     MarkerKnown,
-    NavConfig,
-    NavigateToGoal,
-    Recover,
     SensorsToBlackboard,
     SimTimeout,
 )

@@ -6,15 +6,13 @@ from bt_fakes import T_BASE_CAM, FakeDetection, GeometricDetector, KinematicRobo
 from py_trees.common import Status
 
 from behaviors.interface import CameraImage, LidarScan, Odometry
+from behaviors.navigation import ExploreFrontiers, NavigateToGoal, Recover
 from behaviors.nodes import (
     ComputeStandoffGoal,
     Confirm,
     DetectAruco,
-    ExploreFrontiers,
     MarkerEstimate,
     MarkerKnown,
-    NavigateToGoal,
-    Recover,
     SensorsToBlackboard,
     SimTimeout,
 )
