@@ -37,7 +37,9 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("--size-mm", type=float, required=True, help="side of the black square, millimetres")
     g.add_argument("--out", required=True, help="output file (.png/.pdf are both written)")
     g.add_argument("--dpi", type=int, default=600, help="PNG resolution (default 600)")
-    g.add_argument("--quiet-zone", type=float, default=2.0, help="white margin in modules (default 2)")
+    g.add_argument(
+        "--quiet-zone", type=float, default=1.0, help="white margin in modules (default 1, the minimum)"
+    )
     return p
 
 

@@ -345,15 +345,13 @@ def write_printable_marker(
     out: str | os.PathLike,
     *,
     dpi: int = 600,
-    quiet_zone_modules: float = 2.0,
+    quiet_zone_modules: float = 1.0,
 ) -> PrintableMarker:
     """Write ``<out>.png`` (at ``dpi``, stored in the file) and ``<out>.pdf`` (page of the true physical size) of
     a marker whose black square is ``size_mm`` wide, inside a white quiet zone of ``quiet_zone_modules`` modules
     (the detector needs at least one white module around the border), with a caption below it in the PDF."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure  # no pyplot: no global backend state
+    from matplotlib.patches import Rectangle
 
     if not size_mm > 0:
         raise ValueError(f"size_mm must be positive, got {size_mm}")
@@ -383,7 +381,7 @@ def write_printable_marker(
 
     band_mm = 8.0
     w_in, h_in = total_mm / 25.4, (total_mm + band_mm) / 25.4
-    fig = plt.figure(figsize=(w_in, h_in))
+    fig = Figure(figsize=(w_in, h_in))
     ax = fig.add_axes((0.0, band_mm / (total_mm + band_mm), 1.0, total_mm / (total_mm + band_mm)))
     ax.imshow(
         marker,
@@ -395,7 +393,7 @@ def write_printable_marker(
     )
     ax.set_xlim(0, total_mm)
     ax.set_ylim(0, total_mm)
-    ax.add_patch(plt.Rectangle((0, 0), total_mm, total_mm, fill=False, lw=0.3, ec="0.75"))
+    ax.add_patch(Rectangle((0, 0), total_mm, total_mm, fill=False, lw=0.3, ec="0.75"))
     ax.set_axis_off()
     fig.text(
         0.5,
@@ -407,5 +405,4 @@ def write_printable_marker(
         color="0.4",
     )
     fig.savefig(pdf, dpi=dpi)
-    plt.close(fig)
     return PrintableMarker(png, pdf, side_px, total_mm)

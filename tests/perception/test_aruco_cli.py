@@ -61,7 +61,7 @@ def test_generate_png_and_pdf_at_true_size(tmp_path):
     im = Image.open(png)
     assert im.info["dpi"][0] == pytest.approx(600, abs=0.01)
     side = 80 / 25.4 * 600
-    quiet = 2 * side / 6  # two modules of the 6-module DICT_4X4 marker
+    quiet = side / 6  # one module of the 6-module DICT_4X4 marker
     assert im.size[0] == im.size[1] == pytest.approx(side + 2 * quiet, abs=2)
     arr = np.asarray(im)
     q = int(quiet)
@@ -73,7 +73,7 @@ def test_generate_png_and_pdf_at_true_size(tmp_path):
     # the PDF page is the marker with its quiet zone at its true width (points = mm / 25.4 * 72)
     box = re.search(rb"/MediaBox \[ *0 0 ([0-9.]+) ([0-9.]+) *\]", pdf.read_bytes())
     assert box is not None
-    total_mm = 80 + 2 * 2 * 80 / 6
+    total_mm = 80 + 2 * 80 / 6
     assert float(box.group(1)) == pytest.approx(total_mm / 25.4 * 72, abs=0.01)
 
 
