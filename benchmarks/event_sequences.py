@@ -3,7 +3,9 @@
 For each preset: generate ``--duration`` s (events/s, rendering time, event-model time and its real-time factor),
 then score against the exact ``gt_tracks.txt``: the paper's §3.5 ground-truth estimate (Harris + SIFT + RANSAC
 homographies on the frames), KLT on the frames, and the event tracker (presets ``default`` and ``paper``) if
-``tracker.pipeline`` is importable. Also times 1 s of ``shapes_6dof`` (rendering included) on its own.
+``tracker.pipeline`` is importable. Besides te_5 / age_5 / expected_age (relative age against the gt tracks), each
+row gives age_5_sync (deep_ev_tracker's synchronous variant: against the estimate's own span) and age_5_border9 (gt
+tracks ended 9 px from the image edge). Also times 1 s of ``shapes_6dof`` (rendering included) on its own.
 
     .venv/bin/python benchmarks/event_sequences.py --duration 5 --out out/bench_events
 
@@ -44,7 +46,12 @@ def _scores(est, gt) -> dict:
     """Metrics with the relative age against the gt tracks, plus age_5 of deep_ev_tracker's synchronous mode."""
     out = _short(evaluate_tracks(est, gt).summary())
     sync = evaluate_tracks(est, gt, mode="sync").summary()["age_5"]
-    return out | {"age_5_sync": round(sync, 4) if math.isfinite(sync) else None}
+    # gt tracks ended 9 px from the edge, where the paper's 19 x 19 patches (§3.2) leave the image
+    bord = evaluate_tracks(est, gt, border=9, sensor_size=(240, 180)).summary()["age_5"]
+    return out | {
+        "age_5_sync": round(sync, 4) if math.isfinite(sync) else None,
+        "age_5_border9": round(bord, 4) if math.isfinite(bord) else None,
+    }
 
 
 def _tracker():
@@ -95,7 +102,11 @@ def run_preset(name: str, duration: float, seed: int, root: Path, tracker) -> di
                 row[f"tracker_{cfg_name}"] = {"error": f"{type(exc).__name__}: {exc}"}
                 continue
             write_tracks(out / f"tracker_{cfg_name}_tracks.txt", res.tracks)
-            scores = _scores(res.tracks, gt) if len(res.tracks) else _short({}) | {"age_5_sync": None}
+            scores = (
+                _scores(res.tracks, gt)
+                if len(res.tracks)
+                else _short({}) | {"age_5_sync": None, "age_5_border9": None}
+            )
             row[f"tracker_{cfg_name}"] = scores | {"seconds": round(res.wall_seconds, 3)}
     return row
 
@@ -147,6 +158,7 @@ def main(argv: list[str] | None = None) -> int:
                     f"age_5 {r['age_5'] if r['age_5'] is not None else float('nan'):5.3f}  "
                     f"expected_age {r['expected_age'] if r['expected_age'] is not None else float('nan'):5.3f}  "
                     f"age_5_sync {r['age_5_sync'] if r['age_5_sync'] is not None else float('nan'):5.3f}  "
+                    f"age_5_border9 {r['age_5_border9'] if r['age_5_border9'] is not None else float('nan'):5.3f}  "
                     f"matched {r['n_matched']}/{r['n_estimated']}"
                 )
     print(json.dumps({"duration_s": args.duration, "seed": args.seed, "budget": budget, "tracker_note": note,

@@ -23,6 +23,13 @@ def build_parser() -> argparse.ArgumentParser:
         default="gt",
         help="relative age against the gt track's remaining duration (gt, default) or the estimate's own span (sync)",
     )
+    p.add_argument(
+        "--border",
+        type=float,
+        default=0.0,
+        help="end gt tracks this many px from the image edge (default 0; needs --sensor-size or a dataset folder)",
+    )
+    p.add_argument("--sensor-size", type=int, nargs=2, metavar=("W", "H"), default=None)
     p.add_argument("--plots", default=None, help="folder for errors.png and age_vs_threshold.png")
     return p
 

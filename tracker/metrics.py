@@ -254,6 +254,23 @@ def _score(
     return TrackScore(eid, gid, offset, t0, g_end, t_end_est, times, err, end_times, track_err)
 
 
+def crop_to_border(tracks: np.ndarray, sensor_size: tuple[int, int], border: float) -> np.ndarray:
+    """Tracks with the samples closer than ``border`` px to the image edge removed; each remaining run of a track
+    becomes a track of its own (new ids)."""
+    w, h = sensor_size
+    tr = np.asarray(tracks, dtype=np.float64)
+    rows, nid = [], 0
+    for _, t in split_tracks(tr[:, :4]).items():
+        x, y = t[:, 1], t[:, 2]
+        ok = (x >= border) & (x <= w - 1 - border) & (y >= border) & (y <= h - 1 - border)
+        d = np.diff(np.concatenate([[0], ok.astype(np.int8), [0]]))
+        for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)):
+            if b - a >= 2:
+                rows.append(np.column_stack([np.full(b - a, nid), t[a:b]]))
+                nid += 1
+    return np.concatenate(rows) if rows else np.zeros((0, 4))
+
+
 def evaluate_tracks(
     est_tracks: np.ndarray,
     gt_tracks: np.ndarray,
@@ -261,13 +278,21 @@ def evaluate_tracks(
     *,
     radius: float = 4.0,
     mode: str = "gt",
+    border: float = 0.0,
+    sensor_size: tuple[int, int] | None = None,
 ) -> EvalResult:
     """Score estimated tracks (N x 4: id, t, x, y) against ground-truth tracks (same layout).
 
     ``mode``: "gt" (relative age against the gt track's remaining duration) or "sync" (against the estimate's own
-    span within the gt track, deep_ev_tracker's synchronous benchmark)."""
+    span within the gt track, deep_ev_tracker's synchronous benchmark). ``border`` > 0 (with ``sensor_size`` =
+    (width, height)) ends the gt tracks where they come within that many pixels of the image edge (a patch tracker
+    cannot follow a feature there); 0, the public benchmarks' choice, keeps them up to the edge."""
     if mode not in ("gt", "sync"):
         raise MetricsError(f"mode must be 'gt' or 'sync', got {mode!r}")
+    if border < 0 or (border > 0 and sensor_size is None):
+        raise MetricsError(
+            f"border must be >= 0 px and needs the sensor size, got {border} and {sensor_size}"
+        )
     est_a = _check_tracks(est_tracks, "estimated tracks")
     gt_a = _check_tracks(gt_tracks, "ground-truth tracks")
     thr = np.asarray(list(thresholds), dtype=np.float64)
@@ -278,6 +303,10 @@ def evaluate_tracks(
     if len(gt_a) == 0:
         raise MetricsError("ground-truth tracks: there are none")
     est = split_tracks(est_a) if len(est_a) else {}
+    if border > 0:
+        gt_a = crop_to_border(gt_a, sensor_size, border)
+        if len(gt_a) == 0:
+            raise MetricsError(f"ground-truth tracks: none is more than {border} px inside the image")
     gt = split_tracks(gt_a)
     match, n_unmatched = associate(est, gt, radius)
     scores = []
@@ -345,6 +374,7 @@ __all__ = [
     "MetricsError",
     "TrackScore",
     "associate",
+    "crop_to_border",
     "evaluate_tracks",
     "plot_age_vs_threshold",
     "plot_errors",

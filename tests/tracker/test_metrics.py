@@ -59,6 +59,17 @@ def test_an_estimate_that_stops_early_or_starts_late():
     assert r.scores[0].age(0) == pytest.approx(0.5, abs=1e-9)
 
 
+def test_border_ends_gt_tracks_near_the_image_edge():
+    # gt runs x = 10 + 50 t over 1 s in a 60 px wide image: with a 9 px border it ends at x = 50 (t = 0.8)
+    est = line_track(1, 0.0, 0.8, 0.01)
+    full = evaluate_tracks(est, GT, thresholds=[5])
+    cropped = evaluate_tracks(est, GT, thresholds=[5], border=9, sensor_size=(60, 40))
+    assert full.summary()["age_5"] == pytest.approx(0.8, abs=1e-6)
+    assert cropped.summary()["age_5"] == pytest.approx(1.0, abs=1e-6)
+    with pytest.raises(MetricsError, match="sensor size"):
+        evaluate_tracks(est, GT, border=9)
+
+
 def test_association_radius_and_one_to_one():
     far = line_track(4, 0.0, 1.0, 0.01, dy=lambda t: 6.0 + 0 * t)
     r = evaluate_tracks(far, GT, radius=4.0)
