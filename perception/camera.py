@@ -3,7 +3,7 @@
 Pixel convention as OpenCV's: integer (u, v) at pixel centres, v downwards; camera frame x right, y down, z forward.
 Loaders: OpenCV calibration files (YAML/XML written by ``cv::FileStorage``, as OpenCV's calibration sample does),
 ROS ``camera_info`` YAML, the RPG ``calib.txt``; and :meth:`CameraModel.from_projection_matrix` inverts the
-OpenGL projection matrix that pybullet renders with (the inverse of ``sim.camera.projection_matrix``).
+OpenGL projection matrix that pybullet's TinyRenderer renders with (the inverse of ``sim.camera.projection_matrix``).
 """
 
 from __future__ import annotations
@@ -94,11 +94,11 @@ class CameraModel:
     @classmethod
     def from_projection_matrix(cls, projection, width: int, height: int) -> CameraModel:
         """Camera from an OpenGL projection matrix as pybullet takes it (16 floats, column-major) or as a 4x4 array
-        (row-major, mathematical form).
+        (row-major, mathematical form), for images rendered by pybullet's TinyRenderer.
 
-        Inverts ``sim.camera.projection_matrix``: P[0,0] = 2 fx / w, P[1,1] = 2 fy / h,
-        P[0,2] = 1 - 2 (cx + 0.5) / w, P[1,2] = 2 (cy + 0.5) / h - 1 (the half-pixel terms move OpenGL's pixel
-        centres at i + 0.5 onto OpenCV's at i). Also reads matrices made by ``pybullet.computeProjectionMatrixFOV``.
+        Inverts ``sim.camera.projection_matrix``: P[0,0] = 2 fx / w, P[1,1] = 2 fy / h, P[0,2] = 1 - 2 cx / w,
+        P[1,2] = 2 (cy + 1) / h - 1 (TinyRenderer samples column i at window x = i and row j at window
+        y = h - 1 - j). Also reads matrices made by ``pybullet.computeProjectionMatrixFOV``.
         """
         arr = np.asarray(projection, dtype=np.float64)
         if arr.shape == (16,):
@@ -122,8 +122,8 @@ class CameraModel:
             )
         fx = P[0, 0] * width / 2.0
         fy = P[1, 1] * height / 2.0
-        cx = (1.0 - P[0, 2]) * width / 2.0 - 0.5
-        cy = (1.0 + P[1, 2]) * height / 2.0 - 0.5
+        cx = (1.0 - P[0, 2]) * width / 2.0
+        cy = (1.0 + P[1, 2]) * height / 2.0 - 1.0
         return cls.from_intrinsics(fx, fy, cx, cy, width=width, height=height)
 
 
@@ -157,7 +157,9 @@ def load_opencv_calibration(path: str | os.PathLike) -> CameraModel:
         fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
     except (cv2.error, SystemError) as e:  # the binding wraps parse errors in SystemError
         cause = e.__cause__ or e.__context__ or e
-        raise CameraError(f"{path}: not a readable OpenCV FileStorage file ({str(cause).strip()[:200]})") from None
+        raise CameraError(
+            f"{path}: not a readable OpenCV FileStorage file ({str(cause).strip()[:200]})"
+        ) from None
     if not fs.isOpened():
         raise CameraError(f"{path}: not a readable OpenCV FileStorage file")
     try:

@@ -42,7 +42,12 @@ def test_projection_matrix_round_trip(K, w, h):
 def test_projection_matrix_from_pybullet_fov():
     flat = pb.computeProjectionMatrixFOV(fov=60.0, aspect=640 / 480, nearVal=0.02, farVal=20.0)
     cam = CameraModel.from_projection_matrix(flat, 640, 480)
-    np.testing.assert_allclose(cam.K, intrinsics_from_fov(640, 480, 60.0), rtol=1e-6)
+    # the same focal length as intrinsics_from_fov; the centre of the window in TinyRenderer's pixel convention
+    np.testing.assert_allclose(
+        cam.K[[0, 1], [0, 1]], intrinsics_from_fov(640, 480, 60.0)[[0, 1], [0, 1]], rtol=1e-6
+    )
+    np.testing.assert_allclose(cam.K[:2, 2], [320.0, 239.0], atol=1e-6)
+    np.testing.assert_allclose(projection_matrix(cam.K, 640, 480), flat, atol=1e-6)
 
 
 def test_projection_matrix_rejects_non_perspective():
