@@ -181,7 +181,7 @@ def run_mission(cfg: MissionConfig, out: str | Path, progress: Callable[[str], N
         rec = _Recorder()
         bb = py_trees.blackboard.Blackboard
         reason = None
-        wall0 = time.perf_counter()
+        wall0, cpu0 = time.perf_counter(), time.process_time()
         next_progress = 0.0
         say(
             f"world {cfg.world!r} seed {cfg.seed}, camera {cfg.camera_profile} {cam_cfg.width}x{cam_cfg.height} @ {cam_cfg.rate_hz:g} Hz, target {dictionary} id {target_id} ({size:g} m)"
@@ -205,7 +205,7 @@ def run_mission(cfg: MissionConfig, out: str | Path, progress: Callable[[str], N
         except KeyboardInterrupt:
             reason = "interrupted"
         world.robot.cmd_vel(0.0, 0.0)
-        wall = time.perf_counter() - wall0
+        wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
         success = root.status == py_trees.common.Status.SUCCESS and reason is None
         if reason is None:
             reason = (
@@ -216,6 +216,9 @@ def run_mission(cfg: MissionConfig, out: str | Path, progress: Callable[[str], N
         summary = _summary(
             success, reason, rec, slam, world, bb, gt_marker, tree_cfg.standoff, wall, robot.now()
         )
+        # on a shared machine the wall clock also measures the neighbours: sim seconds per CPU second too
+        summary["cpu_time_s"] = round(cpu, 3)
+        summary["real_time_factor_cpu"] = float(robot.now() / cpu) if cpu > 0 else math.inf
         summary.update(
             world=cfg.world,
             seed=cfg.seed,

@@ -63,7 +63,8 @@ def main(argv=None) -> int:
                 f"{prof:10s} seed {seed:3d}  {'OK  ' if s['success'] else 'FAIL'}  sim {s['sim_time_s']:6.1f} s  "
                 f"detect {s['sim_time_to_detection'] if s['sim_time_to_detection'] is not None else '-':>6}  "
                 f"marker err {err if err is None else round(err, 4)}  standoff err {sto if sto is None else round(sto, 4)}  "
-                f"RTF {s['real_time_factor']:.2f}  {'' if s['success'] else s['reason']}",
+                f"RTF {s['real_time_factor']:.2f} (CPU {s.get('real_time_factor_cpu', float('nan')):.2f})  "
+                f"{'' if s['success'] else s['reason']}",
                 flush=True,
             )
     report = {}
@@ -80,12 +81,13 @@ def main(argv=None) -> int:
             "heading_error_deg": _stats(r["heading_error_deg"] for r in ok),
             "slam_drift_m": _stats(r["slam_drift_m"] for r in rs),
             "real_time_factor": _stats(r["real_time_factor"] for r in rs),
+            "real_time_factor_cpu": _stats(r.get("real_time_factor_cpu") for r in rs),
             "failures": {r["seed"]: r["reason"] for r in rs if not r["success"]},
         }
         m = report[prof]
         print(
             f"{prof}: {m['successes']}/{m['runs']} succeeded; marker error max {m['marker_position_error_m'].get('max')}, "
-            f"|standoff error| max {m['abs_standoff_error_m'].get('max')}, RTF min {m['real_time_factor'].get('min')}"
+            f"|standoff error| max {m['abs_standoff_error_m'].get('max')}, RTF min {m['real_time_factor'].get('min')} (CPU {m['real_time_factor_cpu'].get('min')})"
         )
     print(json.dumps(report))
     return 0

@@ -71,3 +71,64 @@ def test_nearest_passable():
     p[7, 8] = True
     assert nearest_passable(p, (5, 5)) == (7, 8)
     assert nearest_passable(p, (5, 5), max_cells=1) is None
+
+
+# --- camera coverage and inspection targets ---------------------------------------------------------------------
+from behaviors.frontiers import CameraCoverage, CoverageConfig, inspection_targets, line_of_sight  # noqa: E402
+
+
+def closed_room():
+    """40 x 40 cells of 0.1 m: free inside rows/cols 5..34, walls around."""
+    free, occ, _ = room()
+    occ[10:20, 35] = True
+    occ[35, 20:23] = True
+    return free, occ
+
+
+def test_camera_marks_the_wall_it_faces_within_range():
+    free, occ = closed_room()
+    cov = CameraCoverage(occ.shape, CoverageConfig(max_range=2.5))
+    cov.mark(occ, free, (20, 20), 0.0, np.radians(60), RES)  # looking along +x (cols) from the centre
+    seen = np.argwhere(cov.viewed)
+    assert len(seen) > 10
+    assert np.all(seen[:, 1] >= 34)  # only the east wall
+    assert seen[:, 0].min() >= 20 - 10 and seen[:, 0].max() <= 20 + 10  # within the field of view
+    cov2 = CameraCoverage(occ.shape, CoverageConfig(max_range=1.0))
+    cov2.mark(occ, free, (20, 20), 0.0, np.radians(60), RES)
+    assert not cov2.viewed.any()  # the wall is 1.5 m away
+
+
+def test_grazing_views_do_not_count():
+    free, occ = closed_room()
+    cov = CameraCoverage(occ.shape, CoverageConfig(max_range=10.0, max_incidence=np.radians(45)))
+    # from near the south wall, looking east along it: the south wall is only seen at grazing angles
+    cov.mark(occ, free, (6, 6), 0.0, np.radians(10), RES)
+    assert not cov.viewed[4, 15:33].any()
+    assert cov.viewed[:, 35].any()  # the east wall ahead is seen face-on
+
+
+def test_inspection_targets_face_unseen_surfaces_until_all_seen():
+    free, occ = closed_room()
+    cov = CameraCoverage(occ.shape)
+    nav = free.copy()
+    nav[:8, :] = nav[32:, :] = nav[:, :8] = nav[:, 32:] = False  # inflation
+    tg = inspection_targets(occ, free, nav, cov, (20, 20), c2w, RES)
+    assert len(tg) >= 4  # four walls at least
+    for t in tg:
+        vrc = (int(t.viewpoint[1] / RES), int(t.viewpoint[0] / RES))
+        assert nav[vrc] or free[vrc]
+        to_surface = t.point - t.viewpoint[:2]
+        assert np.dot(to_surface, t.normal) < 0  # the viewpoint is in front of the surface
+        heading = np.array([np.cos(t.viewpoint[2]), np.sin(t.viewpoint[2])])
+        assert np.dot(heading, to_surface / np.linalg.norm(to_surface)) > 0.99  # looking at it
+    assert [t.distance for t in tg] == sorted(t.distance for t in tg)
+    cov.viewed[occ] = True
+    assert inspection_targets(occ, free, nav, cov, (20, 20), c2w, RES) == []
+
+
+def test_line_of_sight():
+    occ = np.zeros((20, 20), bool)
+    occ[10, 5:15] = True
+    assert line_of_sight(occ, 2, 10, 8, 10)
+    assert not line_of_sight(occ, 2, 10, 18, 10)
+    assert line_of_sight(occ, 2, 10, 10, 10)  # the target cell itself may be occupied
