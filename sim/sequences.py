@@ -337,7 +337,7 @@ def _boxes_scene(rng: np.random.Generator, cfg: SequenceConfig) -> Scene:
     checker = np.full((256, 256), 200, np.uint8)
     checker[:128, :128] = 45
     checker[128:, 128:] = 45
-    checker = cv2.GaussianBlur(checker, (0, 0), 1.5)
+    checker = cv2.GaussianBlur(checker, (0, 0), 4.0)  # ~0.5 screen px: box faces span 25-60 px of the image
     cpath = Path(tmp.name) / "checker.png"
     cv2.imwrite(str(cpath), checker)
     tid = pb.loadTexture(str(cpath), physicsClientId=client)
