@@ -1,0 +1,545 @@
+"""Run recording: the robot's sensors and perception as ROS 2 messages in an MCAP file (opens in Foxglove).
+
+No ROS installation is needed: the ROS 2 message definitions (``ros2msg`` text, as in the Jazzy message packages)
+are held here and messages are plain dicts, CDR-encoded by ``mcap-ros2-support``. The same dict builders feed the
+ROS 2 bridge (:mod:`perception.ros`), so topics, types and contents of a recording and of the live bridge agree.
+
+Times are sim time: ``header.stamp`` is the capture time of a reading, an MCAP message's log time its delivery
+time (both seconds from the start of the run, as nanoseconds).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+
+class RecordingError(ValueError):
+    """A recording cannot be written (bad path, unknown message type, closed recorder)."""
+
+
+# ------------------------------------------------------------------------------------------------ definitions
+# Field lines of the Jazzy message definitions (comments and blank lines removed; constants kept).
+_DEFS = {
+    "builtin_interfaces/msg/Time": "int32 sec\nuint32 nanosec",
+    "builtin_interfaces/msg/Duration": "int32 sec\nuint32 nanosec",
+    "std_msgs/msg/Header": "builtin_interfaces/Time stamp\nstring frame_id",
+    "std_msgs/msg/String": "string data",
+    "std_msgs/msg/ColorRGBA": "float32 r\nfloat32 g\nfloat32 b\nfloat32 a",
+    "rosgraph_msgs/msg/Clock": "builtin_interfaces/Time clock",
+    "geometry_msgs/msg/Vector3": "float64 x\nfloat64 y\nfloat64 z",
+    "geometry_msgs/msg/Point": "float64 x\nfloat64 y\nfloat64 z",
+    "geometry_msgs/msg/Quaternion": "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1",
+    "geometry_msgs/msg/Pose": "Point position\nQuaternion orientation",
+    "geometry_msgs/msg/PoseArray": "std_msgs/Header header\nPose[] poses",
+    "geometry_msgs/msg/PoseWithCovariance": "Pose pose\nfloat64[36] covariance",
+    "geometry_msgs/msg/Twist": "Vector3 linear\nVector3 angular",
+    "geometry_msgs/msg/TwistWithCovariance": "Twist twist\nfloat64[36] covariance",
+    "geometry_msgs/msg/Transform": "Vector3 translation\nQuaternion rotation",
+    "geometry_msgs/msg/TransformStamped": "std_msgs/Header header\nstring child_frame_id\nTransform transform",
+    "tf2_msgs/msg/TFMessage": "geometry_msgs/TransformStamped[] transforms",
+    "sensor_msgs/msg/Image": "std_msgs/Header header\nuint32 height\nuint32 width\nstring encoding\n"
+    "uint8 is_bigendian\nuint32 step\nuint8[] data",
+    "sensor_msgs/msg/RegionOfInterest": "uint32 x_offset\nuint32 y_offset\nuint32 height\nuint32 width\n"
+    "bool do_rectify",
+    "sensor_msgs/msg/CameraInfo": "std_msgs/Header header\nuint32 height\nuint32 width\n"
+    "string distortion_model\nfloat64[] d\nfloat64[9] k\nfloat64[9] r\nfloat64[12] p\nuint32 binning_x\n"
+    "uint32 binning_y\nRegionOfInterest roi",
+    "sensor_msgs/msg/CompressedImage": "std_msgs/Header header\nstring format\nuint8[] data",
+    "sensor_msgs/msg/LaserScan": "std_msgs/Header header\nfloat32 angle_min\nfloat32 angle_max\n"
+    "float32 angle_increment\nfloat32 time_increment\nfloat32 scan_time\nfloat32 range_min\n"
+    "float32 range_max\nfloat32[] ranges\nfloat32[] intensities",
+    "nav_msgs/msg/Odometry": "std_msgs/Header header\nstring child_frame_id\n"
+    "geometry_msgs/PoseWithCovariance pose\ngeometry_msgs/TwistWithCovariance twist",
+    "nav_msgs/msg/MapMetaData": "builtin_interfaces/Time map_load_time\nfloat32 resolution\nuint32 width\n"
+    "uint32 height\ngeometry_msgs/Pose origin",
+    "nav_msgs/msg/OccupancyGrid": "std_msgs/Header header\nMapMetaData info\nint8[] data",
+    "visualization_msgs/msg/UVCoordinate": "float32 u\nfloat32 v",
+    "visualization_msgs/msg/MeshFile": "string filename\nuint8[] data",
+    "visualization_msgs/msg/Marker": "int32 ARROW=0\nint32 CUBE=1\nint32 SPHERE=2\nint32 CYLINDER=3\n"
+    "int32 LINE_STRIP=4\nint32 LINE_LIST=5\nint32 CUBE_LIST=6\nint32 SPHERE_LIST=7\nint32 POINTS=8\n"
+    "int32 TEXT_VIEW_FACING=9\nint32 MESH_RESOURCE=10\nint32 TRIANGLE_LIST=11\nint32 ARROW_STRIP=12\n"
+    "int32 ADD=0\nint32 MODIFY=0\nint32 DELETE=2\nint32 DELETEALL=3\nstd_msgs/Header header\nstring ns\n"
+    "int32 id\nint32 type\nint32 action\ngeometry_msgs/Pose pose\ngeometry_msgs/Vector3 scale\n"
+    "std_msgs/ColorRGBA color\nbuiltin_interfaces/Duration lifetime\nbool frame_locked\n"
+    "geometry_msgs/Point[] points\nstd_msgs/ColorRGBA[] colors\nstring texture_resource\n"
+    "sensor_msgs/CompressedImage texture\nUVCoordinate[] uv_coordinates\nstring text\n"
+    "string mesh_resource\nMeshFile mesh_file\nbool mesh_use_embedded_materials",
+    "visualization_msgs/msg/MarkerArray": "Marker[] markers",
+    "visualization_msgs/msg/ImageMarker": "int32 CIRCLE=0\nint32 LINE_STRIP=1\nint32 LINE_LIST=2\n"
+    "int32 POLYGON=3\nint32 POINTS=4\nint32 ADD=0\nint32 REMOVE=1\nstd_msgs/Header header\nstring ns\n"
+    "int32 id\nint32 type\nint32 action\ngeometry_msgs/Point position\nfloat32 scale\n"
+    "std_msgs/ColorRGBA outline_color\nuint8 filled\nstd_msgs/ColorRGBA fill_color\n"
+    "builtin_interfaces/Duration lifetime\ngeometry_msgs/Point[] points\nstd_msgs/ColorRGBA[] outline_colors",
+}
+_PRIMITIVES = {
+    "bool",
+    "byte",
+    "char",
+    "float32",
+    "float64",
+    "int8",
+    "uint8",
+    "int16",
+    "uint16",
+    "int32",
+    "uint32",
+    "int64",
+    "uint64",
+    "string",
+    "wstring",
+}
+
+
+def _dependencies(name: str) -> list[str]:
+    """Full names of the message types used by ``name``'s fields, depth first, each once."""
+    out: list[str] = []
+
+    def visit(n: str) -> None:
+        for line in _DEFS[n].splitlines():
+            base = line.split()[0].split("[")[0].split("<")[0]
+            if base in _PRIMITIVES:
+                continue
+            p, _, t = base.rpartition("/")
+            full = f"{p or n.split('/')[0]}/msg/{t}"
+            if full not in out:
+                out.append(full)
+                visit(full)
+
+    if name not in _DEFS:
+        raise RecordingError(f"no message definition for {name!r}; known: {', '.join(sorted(_DEFS))}")
+    visit(name)
+    return out
+
+
+def schema_text(name: str) -> str:
+    """The concatenated ROS 2 definition of message type ``name`` (e.g. ``sensor_msgs/msg/Image``), in the form
+    rosbag2 writes to MCAP: the type's fields, then each dependency after a ``MSG: pkg/Type`` separator."""
+    deps = _dependencies(name)
+    parts = [_DEFS[name]]
+    for dep in deps:
+        pkg, _, typ = dep.split("/")
+        parts.append("=" * 80 + f"\nMSG: {pkg}/{typ}\n" + _DEFS[dep])
+    return "\n".join(parts) + "\n"
+
+
+def message_types() -> list[str]:
+    """Every message type this module can write."""
+    return sorted(_DEFS)
+
+
+# ------------------------------------------------------------------------------------------------ topics
+#: Topics of the bridge and of recordings, with their message types.
+TOPICS: dict[str, str] = {
+    "/clock": "rosgraph_msgs/msg/Clock",
+    "/camera/image_raw": "sensor_msgs/msg/Image",
+    "/camera/camera_info": "sensor_msgs/msg/CameraInfo",
+    "/scan": "sensor_msgs/msg/LaserScan",
+    "/odom": "nav_msgs/msg/Odometry",
+    "/tf": "tf2_msgs/msg/TFMessage",
+    "/tf_static": "tf2_msgs/msg/TFMessage",
+    "/map": "nav_msgs/msg/OccupancyGrid",
+    "/aruco/poses": "geometry_msgs/msg/PoseArray",
+    "/aruco/markers": "visualization_msgs/msg/MarkerArray",
+    "/mission/tree": "std_msgs/msg/String",
+    "/camera/events": "sensor_msgs/msg/Image",
+    "/tracker/features": "visualization_msgs/msg/ImageMarker",
+    "/cmd_vel": "geometry_msgs/msg/Twist",
+}
+
+
+@dataclass(frozen=True)
+class Frames:
+    """TF frame ids (REP 105 names; the camera frame is the optical one, x right, y down, z forward)."""
+
+    map: str = "map"
+    odom: str = "odom"
+    base: str = "base_link"
+    camera: str = "camera_optical_frame"
+    lidar: str = "laser"
+
+
+# ------------------------------------------------------------------------------------------------ contents
+def stamp(t: float) -> dict:
+    """builtin_interfaces/Time of ``t`` seconds."""
+    ns = int(round(float(t) * 1e9))
+    return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
+
+
+def header(t: float, frame_id: str) -> dict:
+    return {"stamp": stamp(t), "frame_id": frame_id}
+
+
+def quaternion(R: np.ndarray) -> dict:
+    """geometry_msgs/Quaternion of a rotation matrix."""
+    from scipy.spatial.transform import Rotation
+
+    x, y, z, w = Rotation.from_matrix(np.asarray(R, dtype=np.float64)[:3, :3]).as_quat()
+    return {"x": float(x), "y": float(y), "z": float(z), "w": float(w)}
+
+
+def yaw_quaternion(yaw: float) -> dict:
+    return {"x": 0.0, "y": 0.0, "z": math.sin(yaw / 2), "w": math.cos(yaw / 2)}
+
+
+def pose(T: np.ndarray) -> dict:
+    """geometry_msgs/Pose of a 4 x 4 transform."""
+    T = np.asarray(T, dtype=np.float64)
+    p = T[:3, 3]
+    return {"position": {"x": float(p[0]), "y": float(p[1]), "z": float(p[2])}, "orientation": quaternion(T)}
+
+
+def transform(T: np.ndarray, t: float, parent: str, child: str) -> dict:
+    """geometry_msgs/TransformStamped: ``T`` maps child coordinates to the parent frame."""
+    p = pose(T)
+    return {
+        "header": header(t, parent),
+        "child_frame_id": child,
+        "transform": {"translation": p["position"], "rotation": p["orientation"]},
+    }
+
+
+def se2_transform(x: float, y: float, yaw: float) -> np.ndarray:
+    T = np.eye(4)
+    c, s = math.cos(yaw), math.sin(yaw)
+    T[:2, :2] = [[c, -s], [s, c]]
+    T[:2, 3] = (x, y)
+    return T
+
+
+def clock_msg(t: float) -> dict:
+    return {"clock": stamp(t)}
+
+
+def image_msg(image: np.ndarray, t: float, frame_id: str) -> dict:
+    """sensor_msgs/Image of an H x W x 3 RGB (``rgb8``) or H x W gray (``mono8``) uint8 image."""
+    img = np.ascontiguousarray(image)
+    if img.dtype != np.uint8 or img.ndim not in (2, 3) or (img.ndim == 3 and img.shape[2] != 3):
+        raise RecordingError(f"image_msg: expected H x W or H x W x 3 uint8, got {img.dtype} {img.shape}")
+    h, w = img.shape[:2]
+    ch = 1 if img.ndim == 2 else 3
+    return {
+        "header": header(t, frame_id),
+        "height": h,
+        "width": w,
+        "encoding": "mono8" if ch == 1 else "rgb8",
+        "is_bigendian": 0,
+        "step": w * ch,
+        "data": img.tobytes(),
+    }
+
+
+def camera_info_msg(
+    K: np.ndarray, dist: np.ndarray, width: int, height: int, t: float, frame_id: str
+) -> dict:
+    """sensor_msgs/CameraInfo of OpenCV intrinsics (``plumb_bob`` for 5 coefficients)."""
+    K = np.asarray(K, dtype=np.float64)
+    d = np.asarray(dist, dtype=np.float64).reshape(-1)
+    P = np.zeros((3, 4))
+    P[:, :3] = K
+    return {
+        "header": header(t, frame_id),
+        "height": int(height),
+        "width": int(width),
+        "distortion_model": "plumb_bob" if d.size <= 5 else "rational_polynomial",
+        "d": d.tolist(),
+        "k": K.reshape(-1).tolist(),
+        "r": np.eye(3).reshape(-1).tolist(),
+        "p": P.reshape(-1).tolist(),
+        "binning_x": 0,
+        "binning_y": 0,
+        "roi": {"x_offset": 0, "y_offset": 0, "height": 0, "width": 0, "do_rectify": False},
+    }
+
+
+def scan_msg(scan, frame_id: str, scan_time: float = 0.0) -> dict:
+    """sensor_msgs/LaserScan of a reading with ``t, angles, ranges, range_min, range_max`` (evenly spaced)."""
+    a = np.asarray(scan.angles, dtype=np.float64)
+    inc = float(a[1] - a[0]) if a.size > 1 else 0.0
+    return {
+        "header": header(scan.t, frame_id),
+        "angle_min": float(a[0]) if a.size else 0.0,
+        "angle_max": float(a[-1]) if a.size else 0.0,
+        "angle_increment": inc,
+        "time_increment": 0.0,
+        "scan_time": float(scan_time),
+        "range_min": float(scan.range_min),
+        "range_max": float(scan.range_max),
+        "ranges": np.asarray(scan.ranges, dtype=np.float32).tolist(),
+        "intensities": [],
+    }
+
+
+def odom_msg(odom, frames: Frames = Frames()) -> dict:
+    """nav_msgs/Odometry of a reading with ``t, x, y, yaw, v, w`` (pose in the odom frame, twist in the base)."""
+    return {
+        "header": header(odom.t, frames.odom),
+        "child_frame_id": frames.base,
+        "pose": {
+            "pose": {
+                "position": {"x": float(odom.x), "y": float(odom.y), "z": 0.0},
+                "orientation": yaw_quaternion(float(odom.yaw)),
+            },
+            "covariance": [0.0] * 36,
+        },
+        "twist": {
+            "twist": {
+                "linear": {"x": float(odom.v), "y": 0.0, "z": 0.0},
+                "angular": {"x": 0.0, "y": 0.0, "z": float(odom.w)},
+            },
+            "covariance": [0.0] * 36,
+        },
+    }
+
+
+def tf_msg(transforms: Iterable[dict]) -> dict:
+    return {"transforms": list(transforms)}
+
+
+def map_msg(grid, t: float, frame_id: str) -> dict:
+    """nav_msgs/OccupancyGrid of a :class:`perception.mapping.OccupancyGrid` (-1 unknown, 0 free, 100 occupied;
+    row-major from the cell at the origin, rows along y)."""
+    data = np.asarray(grid.ternary(), dtype=np.int8)
+    rows, cols = data.shape
+    x0, y0 = grid.origin
+    return {
+        "header": header(t, frame_id),
+        "info": {
+            "map_load_time": stamp(t),
+            "resolution": float(grid.resolution),
+            "width": int(cols),
+            "height": int(rows),
+            "origin": pose(se2_transform(float(x0), float(y0), 0.0)),
+        },
+        "data": data.reshape(-1).tolist(),
+    }
+
+
+def _posed(detections) -> list:
+    """Detections with a finite pose."""
+    return [d for d in detections if d.T_cam_marker is not None and np.all(np.isfinite(d.T_cam_marker))]
+
+
+def pose_array_msg(detections, t: float, frame_id: str) -> dict:
+    """geometry_msgs/PoseArray of the detections with a pose (``T_cam_marker``), in the camera frame."""
+    return {
+        "header": header(t, frame_id),
+        "poses": [pose(d.T_cam_marker) for d in _posed(detections)],
+    }
+
+
+def marker_array_msg(detections, t: float, frame_id: str, marker_size: float, lifetime: float = 1.0) -> dict:
+    """visualization_msgs/MarkerArray: a thin cube per detected marker (namespace ``aruco``, id = marker id)."""
+    markers = []
+    for d in _posed(detections):
+        markers.append(
+            {
+                "header": header(t, frame_id),
+                "ns": "aruco",
+                "id": int(d.id),
+                "type": 1,  # CUBE
+                "action": 0,  # ADD
+                "pose": pose(d.T_cam_marker),
+                "scale": {"x": float(marker_size), "y": float(marker_size), "z": 0.005},
+                "color": {"r": 0.1, "g": 0.8, "b": 0.2, "a": 0.8},
+                "lifetime": stamp(lifetime),
+                "frame_locked": False,
+                "text": str(int(d.id)),
+            }
+        )
+    return {"markers": markers}
+
+
+def string_msg(text: str) -> dict:
+    return {"data": str(text)}
+
+
+def event_frame(events: np.ndarray, width: int, height: int) -> np.ndarray:
+    """RGB image of events: white background, positive events blue, negative red (the usual DVS rendering)."""
+    img = np.full((height, width, 3), 255, dtype=np.uint8)
+    if len(events):
+        pos = events["p"] > 0
+        img[events["y"][pos], events["x"][pos]] = (0, 0, 255)
+        img[events["y"][~pos], events["x"][~pos]] = (255, 0, 0)
+    return img
+
+
+def features_msg(positions: np.ndarray, t: float, frame_id: str, radius: float = 3.0) -> dict:
+    """visualization_msgs/ImageMarker (POINTS) of tracked feature positions (K x 2 pixels)."""
+    pts = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
+    return {
+        "header": header(t, frame_id),
+        "ns": "tracker",
+        "id": 0,
+        "type": 4,  # POINTS
+        "action": 0,
+        "position": {"x": 0.0, "y": 0.0, "z": 0.0},
+        "scale": float(radius),
+        "outline_color": {"r": 0.0, "g": 0.8, "b": 0.0, "a": 1.0},
+        "filled": 1,
+        "fill_color": {"r": 0.0, "g": 0.8, "b": 0.0, "a": 1.0},
+        "lifetime": stamp(0.0),
+        "points": [{"x": float(u), "y": float(v), "z": 0.0} for u, v in pts],
+        "outline_colors": [],
+    }
+
+
+# ------------------------------------------------------------------------------------------------ sinks
+class MessageSink:
+    """Turns the project's readings into topic messages; subclasses deliver them (:meth:`emit`)."""
+
+    def __init__(self, frames: Frames = Frames()):
+        self.frames = frames
+        self.marker_size = 0.1
+        self.counts: Counter[str] = Counter()
+
+    def emit(self, topic: str, msg: dict, t: float) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _out(self, topic: str, msg: dict, t: float) -> None:
+        self.emit(topic, msg, t)
+        self.counts[topic] += 1
+
+    def write_clock(self, t: float) -> None:
+        self._out("/clock", clock_msg(t), t)
+
+    def write_static_tf(self, T_base_cam: np.ndarray, T_base_lidar: np.ndarray, t: float = 0.0) -> None:
+        f = self.frames
+        self._out(
+            "/tf_static",
+            tf_msg(
+                [
+                    transform(T_base_cam, t, f.base, f.camera),
+                    transform(T_base_lidar, t, f.base, f.lidar),
+                ]
+            ),
+            t,
+        )
+
+    def write_camera(self, reading) -> None:
+        """Image and camera info of a camera reading (stamp: capture time; delivered at ``reading.t``)."""
+        rgb = np.asarray(reading.rgb)
+        h, w = rgb.shape[:2]
+        self._out("/camera/image_raw", image_msg(rgb, reading.stamp, self.frames.camera), reading.t)
+        self._out(
+            "/camera/camera_info",
+            camera_info_msg(reading.K, reading.dist, w, h, reading.stamp, self.frames.camera),
+            reading.t,
+        )
+
+    def write_scan(self, reading) -> None:
+        self._out("/scan", scan_msg(reading, self.frames.lidar), reading.t)
+
+    def write_odom(self, reading) -> None:
+        """Odometry and the odom -> base_link transform."""
+        f = self.frames
+        self._out("/odom", odom_msg(reading, f), reading.t)
+        T = se2_transform(reading.x, reading.y, reading.yaw)
+        self._out("/tf", tf_msg([transform(T, reading.t, f.odom, f.base)]), reading.t)
+
+    def write_map(self, grid, t: float, T_map_odom=None) -> None:
+        """The occupancy grid, and the map -> odom transform when ``T_map_odom`` (x, y, yaw) is given."""
+        f = self.frames
+        self._out("/map", map_msg(grid, t, f.map), t)
+        if T_map_odom is not None:
+            x, y, yaw = (float(v) for v in T_map_odom)
+            self._out("/tf", tf_msg([transform(se2_transform(x, y, yaw), t, f.map, f.odom)]), t)
+
+    def write_aruco(self, detections, t: float, stamp_t: float | None = None) -> None:
+        """Poses and markers of the detections in one image (``stamp_t``: its capture time, default ``t``)."""
+        s = t if stamp_t is None else stamp_t
+        dets = list(detections)
+        self._out("/aruco/poses", pose_array_msg(dets, s, self.frames.camera), t)
+        self._out("/aruco/markers", marker_array_msg(dets, s, self.frames.camera, self.marker_size), t)
+
+    def write_tree(self, text: str, t: float) -> None:
+        self._out("/mission/tree", string_msg(text), t)
+
+    def write_events(self, events: np.ndarray, width: int, height: int, t: float) -> None:
+        self._out("/camera/events", image_msg(event_frame(events, width, height), t, self.frames.camera), t)
+
+    def write_features(self, positions: np.ndarray, t: float) -> None:
+        self._out("/tracker/features", features_msg(positions, t, self.frames.camera), t)
+
+    def write_readings(self, readings: Iterable) -> None:
+        """Dispatch simulator readings (camera images, lidar scans, odometry) by their fields."""
+        for r in readings:
+            if hasattr(r, "rgb"):
+                self.write_camera(r)
+            elif hasattr(r, "ranges"):
+                self.write_scan(r)
+            elif hasattr(r, "yaw"):
+                self.write_odom(r)
+
+
+class McapRecorder(MessageSink):
+    """Writes topics of :data:`TOPICS` into an MCAP file with ROS 2 (CDR) encoding; use as a context manager or
+    call :meth:`close`."""
+
+    def __init__(self, path: str | Path, frames: Frames = Frames()):
+        super().__init__(frames)
+        from mcap_ros2.writer import Writer
+
+        self.path = Path(path)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._file = open(self.path, "wb")  # noqa: SIM115 - closed in close()
+        except OSError as exc:
+            raise RecordingError(f"{self.path}: cannot open for writing ({exc})") from exc
+        self._writer = Writer(self._file)
+        self._schemas: dict[str, object] = {}
+        self._closed = False
+
+    def emit(self, topic: str, msg: dict, t: float) -> None:
+        if self._closed:
+            raise RecordingError(f"{self.path}: the recorder is closed")
+        name = TOPICS.get(topic)
+        if name is None:
+            raise RecordingError(f"unknown topic {topic!r}; known: {', '.join(TOPICS)}")
+        schema = self._schemas.get(name)
+        if schema is None:
+            schema = self._schemas[name] = self._writer.register_msgdef(name, schema_text(name))
+        ns = max(int(round(float(t) * 1e9)), 0)
+        self._writer.write_message(
+            topic, schema, msg, log_time=ns, publish_time=ns, sequence=self.counts[topic]
+        )
+
+    def close(self) -> None:
+        if not self._closed:
+            self._closed = True
+            self._writer.finish()
+            self._file.close()
+
+    def __enter__(self) -> McapRecorder:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def recording_detector_factory(factory: Callable, sink: MessageSink) -> Callable:
+    """Wrap a ``detector_factory(image) -> detector`` so that every ``detect(image, t)`` call also writes the
+    detections to ``sink`` (``/aruco/poses`` and ``/aruco/markers``, stamped with ``t``)."""
+
+    class _Recording:
+        def __init__(self, inner):
+            self._inner = inner
+            size = getattr(getattr(inner, "config", None), "marker_size", None)
+            if size:
+                sink.marker_size = float(size)
+
+        def __getattr__(self, name):
+            return getattr(self._inner, name)
+
+        def detect(self, image, t=None):
+            dets = self._inner.detect(image, t=t)
+            when = 0.0 if t is None else float(t)
+            sink.write_aruco(dets, when)
+            return dets
+
+    return lambda image: _Recording(factory(image))

@@ -1,0 +1,122 @@
+"""eventbot-ros: the ROS 2 Jazzy bridge (the simulated robot as a node; an ArUco detector node)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from perception.ros import INSTALL_HINT, available
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT such as 320x240, got {text!r}") from None
+    if w <= 0 or h <= 0:
+        raise argparse.ArgumentTypeError(f"camera size must be positive, got {text!r}")
+    return w, h
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="eventbot-ros", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+    s = sub.add_parser("sim", help="the simulation as a node on the sim clock (/clock, sensors, perception)")
+    s.add_argument(
+        "--world", default="default", help="default | a world YAML file | random (seeded by --seed)"
+    )
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--camera-profile", default="sim", choices=["sim", "real-robot"])
+    s.add_argument("--camera-size", type=_size, default=(320, 240), help="WIDTHxHEIGHT (default 320x240)")
+    s.add_argument("--camera-rate", type=float, default=None, help="Hz (default: the profile's)")
+    s.add_argument(
+        "--rate",
+        type=float,
+        default=1.0,
+        help="real-time factor to pace to (default 1; 0: as fast as possible)",
+    )
+    s.add_argument("--max-sim-time", type=float, default=None, help="stop after this many sim seconds")
+    s.add_argument(
+        "--mission", action="store_true", help="run the mission tree in the node (/cmd_vel ignored)"
+    )
+    s.add_argument(
+        "--no-aruco", action="store_true", help="no detection in the node (use eventbot-ros aruco)"
+    )
+    s.add_argument("--events", action="store_true", help="publish event frames of a synthetic DVS")
+    s.add_argument("--dict", dest="dictionary", default=None, help="target dictionary (default: the world's)")
+    s.add_argument("--target-id", type=int, default=None, help="target marker id (default: the world's)")
+    s.add_argument("--marker-size", type=float, default=None, help="marker side in m (default: the world's)")
+    s.add_argument(
+        "--record", default=None, metavar="FILE.mcap", help="also write the topics to an MCAP file"
+    )
+    s.add_argument("--gui", action="store_true", help="open pybullet's window")
+    s.add_argument("--quiet", action="store_true")
+    a = sub.add_parser(
+        "aruco", help="ArUco detector node: image + camera_info in; poses, markers, debug image"
+    )
+    a.add_argument("--name", default="aruco", help="node name (outputs are /NAME/poses, /NAME/markers, ...)")
+    a.add_argument("--marker-size", type=float, default=None, help="m (parameter marker_size)")
+    a.add_argument("--dict", dest="dictionary", default=None, help="parameter dictionary")
+    a.add_argument("--camera-frame", default=None, help="parameter camera_frame")
+    a.add_argument("--image-topic", default=None, help="parameter image_topic (default /camera/image_raw)")
+    a.add_argument("--camera-info-topic", default=None, help="parameter camera_info_topic")
+    return p
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ros_args = []
+    if "--ros-args" in argv:  # everything from --ros-args on goes to rclpy
+        i = argv.index("--ros-args")
+        argv, ros_args = argv[:i], argv[i:]
+    a = _parser().parse_args(argv)
+    if not available():
+        print(f"eventbot-ros: {INSTALL_HINT}", file=sys.stderr)
+        return 1
+    if a.command == "aruco":
+        from perception.ros.aruco_node import run_aruco_node
+
+        names = {
+            "marker_size": a.marker_size,
+            "dictionary": a.dictionary,
+            "camera_frame": a.camera_frame,
+            "image_topic": a.image_topic,
+            "camera_info_topic": a.camera_info_topic,
+        }
+        return run_aruco_node(
+            a.name, ["eventbot-ros", *ros_args], {k: v for k, v in names.items() if v is not None}
+        )
+
+    from perception.ros.sim_node import BridgeError, SimBridgeConfig, run_sim_node
+
+    try:
+        cfg = SimBridgeConfig(
+            world=a.world,
+            seed=a.seed,
+            camera_profile=a.camera_profile,
+            camera_size=a.camera_size,
+            camera_rate=a.camera_rate,
+            real_time_factor=a.rate,
+            max_sim_time=a.max_sim_time,
+            mission=a.mission,
+            aruco=not a.no_aruco,
+            events=a.events,
+            dictionary=a.dictionary,
+            target_id=a.target_id,
+            marker_size=a.marker_size,
+            gui=a.gui,
+        )
+        run_sim_node(
+            cfg,
+            record=a.record,
+            args=["eventbot-ros", *ros_args],
+            say=None if a.quiet else lambda s: print(s, flush=True),
+        )
+    except (BridgeError, ValueError, OSError) as exc:
+        print(f"eventbot-ros: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
