@@ -59,3 +59,17 @@ def test_unknown_target_is_a_clear_error(tmp_path):
     with pytest.raises(MissionError, match="not in world"):
         run_mission(MissionConfig(world="default", target_id=42), tmp_path / "x")
     assert main(["--world", "default", "--target-id", "42", "--out", str(tmp_path / "y")]) == 2
+
+
+def test_interrupted_run_still_writes_its_folder(tmp_path):
+    def progress(line):
+        if line.startswith("t=") and "explored" in line and not line.startswith("t=   0.0"):
+            raise KeyboardInterrupt  # what Ctrl-C raises in the loop
+
+    out = tmp_path / "int"
+    cfg = MissionConfig(world="default", progress_period=1.0)
+    s = run_mission(cfg, out, progress=progress)
+    assert s["success"] is False and s["reason"] == "interrupted"
+    assert json.loads((out / "summary.json").read_text())["reason"] == "interrupted"
+    assert (out / "map.png").exists() and (out / "ticks.jsonl").exists()
+    assert 0.9 <= s["sim_time_s"] <= 1.5
