@@ -143,3 +143,31 @@ def test_cli_lists_the_library_presets():
     from sim import events_cli, sequences
 
     assert events_cli.PRESETS == sequences.PRESETS
+
+
+def _segment_distance(p, a, b):
+    ab = b - a
+    t = np.clip(((p - a) @ ab) / (ab @ ab), 0, 1)
+    return np.linalg.norm(p - (a + t[:, None] * ab), axis=1)
+
+
+def test_events_lie_on_the_projected_shape_outlines(shapes_6dof):
+    out, _ = shapes_6dof
+    ev = read_dataset(out).events
+    scene = build_scene("shapes_6dof", np.random.default_rng(3), CFG)
+    try:
+        K = intrinsics(CFG)
+        for tq in (0.08, 0.18):
+            e = ev[(ev["t"] > tq) & (ev["t"] < tq + 0.002)]
+            p = np.column_stack([e["x"], e["y"]]).astype(float)
+            d = np.full(len(p), np.inf)
+            for poly in scene.polygons:
+                uv, _ = project(K, scene.pose(tq + 0.001), poly)
+                for i in range(len(uv)):
+                    d = np.minimum(d, _segment_distance(p, uv[i], uv[(i + 1) % len(uv)]))
+            near = d[d < 4]
+            assert len(e) > 50
+            assert near.size > 0.8 * d.size  # the rest belong to the ellipses (no outline here)
+            assert np.median(near) < 0.6
+    finally:
+        scene.close()
