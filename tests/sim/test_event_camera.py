@@ -175,3 +175,14 @@ def test_check_motion():
     assert check_motion(a, a + [0.5, 0.0]) == pytest.approx(0.5)
     with pytest.raises(MotionTooLargeError, match="1.500"):
         check_motion(a, a + [1.5, 0.0])
+
+
+def test_several_crossings_in_one_interval_are_spread_linearly():
+    cam = EventCamera(W, H, IDEAL)
+    cam.feed(0.0, np.full((H, W), 0.1))
+    ev = cam.feed(0.01, np.full((H, W), 0.8))  # log change 2.07: 10 crossings of C = 0.2 in one interval
+    px = ev[(ev["x"] == 0) & (ev["y"] == 0)]
+    l0, l1 = np.log(0.101), np.log(0.801)
+    assert px.size == int(np.floor((l1 - l0) / 0.2))
+    np.testing.assert_allclose(px["t"], 0.01 * (np.arange(1, px.size + 1) * 0.2) / (l1 - l0))
+    assert np.all(np.diff(ev["t"]) >= 0)
