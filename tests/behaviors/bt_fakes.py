@@ -33,6 +33,9 @@ def box(x0, y0, x1, y1):
 T_BASE_CAM = np.array([[0, 0, 1, 0.1], [-1, 0, 0, 0], [0, -1, 0, 0.3], [0, 0, 0, 1]], dtype=float)
 
 
+BLANK = np.broadcast_to(np.zeros((1, 1, 3), np.uint8), (240, 320, 3))  # a 320 x 240 image without the memory
+
+
 class KinematicRobot(RobotInterface):
     """Unicycle among wall segments: exact motion, odometry, 10 Hz lidar, camera images at ``camera_rate``."""
 
@@ -88,9 +91,7 @@ class KinematicRobot(RobotInterface):
         if self.t + 1e-9 >= self._next_cam:
             self._next_cam += self.camera_period
             K = np.array([[300.0, 0, 160], [0, 300.0, 120], [0, 0, 1]])
-            self._batch.images.append(
-                CameraImage(self.t, self.t, np.zeros((4, 4, 3), np.uint8), K, np.zeros(5), T_BASE_CAM)
-            )
+            self._batch.images.append(CameraImage(self.t, self.t, BLANK, K, np.zeros(5), T_BASE_CAM))
 
 
 @dataclass

@@ -121,3 +121,16 @@ def test_mission_time_budget_exhausted():
     root, _ = run(robot, det, (1.0, 1.0, 0.0), (0, 0, 10, 3), TreeConfig(target_id=7, max_sim_time=3.0))
     assert root.status == Status.FAILURE and robot.t <= 3.3
     assert "time budget" in BB.get("/failure_reason")
+
+
+def test_marker_only_seen_by_inspecting_surfaces_after_exploration():
+    # a closed room: the lidar maps it from the start, the camera faces away from the marker on the west wall
+    walls = box(0, 0, 5, 3)
+    robot = KinematicRobot(walls, start=(3.5, 1.5, 0.0))
+    det = GeometricDetector(robot, (0.01, 2.2, 0.3), 0.0, marker_id=7, max_range=2.5)
+    root, branches = run(robot, det, (3.5, 1.5, 0.0), (0, 0, 5, 3), TreeConfig(target_id=7))
+    assert root.status == Status.SUCCESS
+    first_inspect = next(i for i, b in enumerate(branches) if "Inspect_Surfaces" in b)
+    first_approach = next(i for i, b in enumerate(branches) if "Approach_Marker" in b)
+    assert first_inspect < first_approach
+    assert np.hypot(robot.pose[0] - 0.51, robot.pose[1] - 2.2) < 0.08
