@@ -29,6 +29,12 @@ def parse_args(argv=None) -> argparse.Namespace:
         "--camera-size", type=_size, default=None, help="WIDTHxHEIGHT (default: the profile's, 640x480)"
     )
     p.add_argument("--camera-rate", type=float, default=None, help="Hz (default: the profile's)")
+    p.add_argument(
+        "--renderer",
+        default="tiny",
+        choices=["tiny", "raster"],
+        help="pybullet's TinyRenderer or sim.raster (faster)",
+    )
     p.add_argument("--frames-every", type=float, default=2.0, help="write a camera frame every S sim seconds")
     p.add_argument("--gui", action="store_true", help="open pybullet's window")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -63,6 +69,7 @@ def main(argv=None) -> int:
         cam = dataclasses.replace(cam, width=a.camera_size[0], height=a.camera_size[1])
     if a.camera_rate is not None:
         cam = dataclasses.replace(cam, rate_hz=a.camera_rate)
+    cam = dataclasses.replace(cam, renderer=a.renderer)
     bar = tqdm(total=round(a.duration, 1), unit="sim s", disable=a.quiet, file=sys.stderr)
 
     def progress(t: float) -> None:

@@ -53,7 +53,7 @@ def random_world_spec(seed: int = 0, cfg: RandomWorldConfig | None = None) -> Wo
     start = (
         round(float(rng.uniform(rs[0] + 0.6, rs[2] - 0.6)), 2),
         round(float(rng.uniform(rs[1] + 0.6, rs[3] - 0.6)), 2),
-        round(float(rng.uniform(-math.pi, math.pi)), 3),
+        math.radians(round(float(rng.uniform(-180.0, 180.0)))),  # whole degrees: the YAML form is exact
     )
     for _ in range(50):
         box = _marker_box(rng, cfg, rooms[far].rect, walls)
@@ -205,11 +205,11 @@ def _marker_box(rng, cfg: RandomWorldConfig, rect, walls: list[Wall]) -> MarkerB
     if k in (0, 2):
         x = float(rng.uniform(x0 + bw / 2 + 0.2, x1 - bw / 2 - 0.2))
         y = y0 + gap + depth / 2 if k == 0 else y1 - gap - depth / 2
-        yaw = math.pi / 2 if k == 0 else -math.pi / 2
+        yaw = math.radians(90.0 if k == 0 else -90.0)
     else:
         y = float(rng.uniform(y0 + bw / 2 + 0.2, y1 - bw / 2 - 0.2))
         x = x1 - gap - depth / 2 if k == 1 else x0 + gap + depth / 2
-        yaw = math.pi if k == 1 else 0.0
+        yaw = math.radians(180.0 if k == 1 else 0.0)
     if any(math.dist((x, y), p) < 1.2 for p in _door_points(walls)):
         return None
     dictionary = cfg.dictionaries[int(rng.integers(len(cfg.dictionaries)))]
@@ -248,7 +248,7 @@ def _obstacles(rng, cfg, rooms, walls, start, box: MarkerBox, n_override: int | 
                     continue
                 if any(math.dist((x, y), (o.x, o.y)) < rad + math.hypot(*o.size[:2]) / 2 + 0.1 for o in out):
                     continue
-                yaw = round(float(rng.uniform(-math.pi, math.pi)), 3) if shape == "box" else 0.0
+                yaw = math.radians(round(float(rng.uniform(-180.0, 180.0)))) if shape == "box" else 0.0
                 color = tuple(round(float(c), 2) for c in rng.uniform(0.25, 0.85, 3))
                 out.append(Obstacle(shape, round(x, 3), round(y, 3), yaw, size, color))
                 break

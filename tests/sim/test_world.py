@@ -224,3 +224,31 @@ def test_shipped_worlds_load_and_are_solvable(name):
     assert spec.name == name
     assert spec.marker_boxes
     assert check_solvable(spec).ok
+
+
+# ---------------------------------------------------------------------------------------------------- cli
+def test_cli_writes_frames_figures_and_summary(tmp_path):
+    import json
+
+    from sim.cli import main
+
+    out = tmp_path / "run"
+    args = ["--world", "random", "--seed", "4", "--out", str(out), "--duration", "2", "--quiet"]
+    assert main([*args, "--camera-size", "160x120", "--camera-rate", "5", "--frames-every", "1"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["world"] == "random-4" and summary["seed"] == 4
+    assert summary["sim_time_s"] == pytest.approx(2.0)
+    assert summary["readings"]["lidar"] == 21 and summary["readings"]["camera"] == 11
+    assert len(summary["frames_written"]) == 2
+    for name in ("topdown.png", "lidar.png", "world.yaml", *summary["frames_written"]):
+        assert (out / name).stat().st_size > 0
+    assert load_world_spec(out / "world.yaml") == random_world_spec(4)  # the run folder reproduces the world
+
+
+def test_cli_reports_a_bad_world_file(tmp_path, capsys):
+    from sim.cli import main
+
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("robot: {start: [0, 0]}\nwalls: [{from: [0, 0]}]\n")
+    assert main(["--world", str(bad), "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    assert "walls[0].to: required key is missing" in capsys.readouterr().err
