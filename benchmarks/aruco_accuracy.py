@@ -1,14 +1,15 @@
 """ArUco pose accuracy in the simulator: a 0.15 m marker seen from 0.5-4 m and 0-60 degrees.
 
-Renders with pybullet's TinyRenderer through ``sim.camera.render`` (640 x 480, 60 degree vertical field of view, the
-simulator's camera) a textured quad carrying the marker and its white quiet zone on a grey wall, and runs
-``perception.aruco.ArucoDetector`` on each frame. Per distance and viewing angle (between the marker's normal and the
-line of sight): detection rate, position error (% of the distance), rotation error (degrees), flips (the chosen IPPE
-solution is more than 5 degrees further from the truth than the other one) and detection time per frame. Two modes:
-single frames (the detector's memory reset before each frame), and sequences (for each angle the camera backs away
-from 0.5 m to 4 m in 10 cm steps at 30 Hz, memory kept). The main sweep renders 3 x 3 samples per pixel and
-area-averages them (a sensor integrates light over its pixels); a second sweep at one sample per pixel shows what the
-aliased TinyRenderer image alone gives.
+A ``sim.world.World`` holds one marker box carrying a 0.15 m DICT_ARUCO_ORIGINAL marker (3 cm quiet zone); its camera
+(640 x 480, 60 degree vertical field of view, pybullet's TinyRenderer, ``Camera.render``) is placed at the marker's
+height, at each distance and viewing angle (between the marker's normal and the line of sight), aimed off-centre so
+the marker lands anywhere in the middle half of the image. ``perception.aruco.ArucoDetector`` runs on each frame.
+Per cell: detection rate, position error (% of the distance), rotation error (degrees), flips (the chosen IPPE
+solution is more than 5 degrees further from the truth than the other one). Two modes: single frames (the detector's
+memory reset before each frame), and sequences (for each angle the camera backs away from 0.5 m to 4 m in 10 cm steps
+at 30 Hz, memory kept). The main sweep uses the camera's 3 x 3 supersampling (pixels integrate light, as a sensor's
+do); a second sweep at one sample per pixel (the camera's default) shows what aliased edges cost. Detection time per
+frame: per frame the median of 25 calls, on ten frames.
 
     .venv/bin/python benchmarks/aruco_accuracy.py [--out out/aruco_accuracy] [--samples 3] [--supersample 3]
 
@@ -20,83 +21,47 @@ from __future__ import annotations
 
 import argparse
 import json
-import tempfile
 import time
 from pathlib import Path
 
-import cv2
 import numpy as np
-import pybullet as pb
 
-from perception.aruco import ArucoConfig, ArucoDetector, generate_marker, marker_bits, rotation_angle_deg
+from perception.aruco import ArucoConfig, ArucoDetector, rotation_angle_deg
 from perception.camera import CameraModel
-from sim.camera import intrinsics_from_fov, look_at, projection_matrix, render
+from sim.camera import look_at, projection_matrix
+from sim.sensors import CameraConfig
+from sim.world import World
+from sim.world_spec import MarkerBox, MarkerSpec, WorldSpec
 
 DICT, MARKER_ID, SIZE = "DICT_ARUCO_ORIGINAL", 7, 0.15
-W, H, VFOV = 640, 480, 60.0
+W, H, VFOV = 640, 480, 60.0  # the simulator's camera (CameraConfig defaults)
 DISTANCES = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0)
 ANGLES = (0.0, 15.0, 30.0, 45.0, 60.0)
 FLIP_MARGIN_DEG = 5.0
-# marker in the world: centre 1 m high, facing -x (its z axis), its x axis along world -y, y axis up
-T_WORLD_MARKER = np.array(
-    [[0.0, 0.0, -1.0, 0.0], [-1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 1.0], [0.0, 0.0, 0.0, 1.0]]
-)
+MARKER_HEIGHT = 0.3  # m, about the robot camera's height
 
 
-def build_scene(client: int, tmp: Path) -> None:
-    """A grey wall and, 2 mm in front of it, the marker quad (black square + two-module white quiet zone)."""
-    bits = marker_bits(DICT) + 2
-    ppm = 16  # texture pixels per module
-    quiet = 2 * ppm
-    n = bits * ppm
-    tex = np.full((n + 2 * quiet, n + 2 * quiet), 255, np.uint8)
-    tex[quiet : quiet + n, quiet : quiet + n] = generate_marker(DICT, MARKER_ID, n)
-    cv2.imwrite(str(tmp / "marker.png"), cv2.cvtColor(tex, cv2.COLOR_GRAY2BGR))
-    half = SIZE / 2 * (n + 2 * quiet) / n
-    # quad in the marker frame (x right, y up, z out of the face); UV v = 0 at the bottom of the texture
-    obj = [
-        f"v {-half} {-half} 0",
-        f"v {half} {-half} 0",
-        f"v {half} {half} 0",
-        f"v {-half} {half} 0",
-        "vt 0 0",
-        "vt 1 0",
-        "vt 1 1",
-        "vt 0 1",
-        "vn 0 0 1",
-        "f 1/1/1 2/2/1 3/3/1",
-        "f 1/1/1 3/3/1 4/4/1",
-    ]
-    (tmp / "marker.obj").write_text("\n".join(obj) + "\n")
-    vis = pb.createVisualShape(pb.GEOM_MESH, fileName=str(tmp / "marker.obj"), physicsClientId=client)
-    R = T_WORLD_MARKER[:3, :3]
-    quat = _quat(R)
-    body = pb.createMultiBody(0, -1, vis, T_WORLD_MARKER[:3, 3].tolist(), quat, physicsClientId=client)
-    texture = pb.loadTexture(str(tmp / "marker.png"), physicsClientId=client)
-    pb.changeVisualShape(body, -1, textureUniqueId=texture, rgbaColor=[1, 1, 1, 1], physicsClientId=client)
-    wall = pb.createVisualShape(
-        pb.GEOM_BOX, halfExtents=[0.01, 3.0, 3.0], rgbaColor=[0.45, 0.45, 0.45, 1], physicsClientId=client
+def make_world(supersample: int) -> World:
+    box = MarkerBox(
+        x=0.0,
+        y=0.0,
+        size=(0.4, 0.4, 0.5),
+        markers=(MarkerSpec(DICT, MARKER_ID, SIZE, face="-x", height=MARKER_HEIGHT, quiet_zone=0.03),),
     )
-    pb.createMultiBody(0, -1, wall, [0.012, 0.0, 1.0], physicsClientId=client)
+    spec = WorldSpec(name="aruco-benchmark", marker_boxes=(box,), robot_start=(8.0, 8.0, 0.0))
+    return World(spec, camera=CameraConfig(width=W, height=H, vfov_deg=VFOV, supersample=supersample))
 
 
-def _quat(R: np.ndarray) -> list[float]:
-    from scipy.spatial.transform import Rotation
-
-    return Rotation.from_matrix(R).as_quat().tolist()  # x y z w, as pybullet
-
-
-def camera_pose(dist: float, angle_deg: float, aim: np.ndarray) -> np.ndarray:
+def camera_pose(T_world_marker: np.ndarray, dist: float, angle_deg: float, aim: np.ndarray) -> np.ndarray:
     """T_world_cam at ``dist`` from the marker centre, ``angle_deg`` off its normal (horizontally), looking at
     ``aim`` (a point near the centre, so the marker is not always at the image centre)."""
     a = np.radians(angle_deg)
-    n, x = T_WORLD_MARKER[:3, 2], T_WORLD_MARKER[:3, 0]
-    eye = T_WORLD_MARKER[:3, 3] + dist * (np.cos(a) * n + np.sin(a) * x)
+    n, x = T_world_marker[:3, 2], T_world_marker[:3, 0]
+    eye = T_world_marker[:3, 3] + dist * (np.cos(a) * n + np.sin(a) * x)
     return look_at(eye, aim)
 
 
-def measure(det: ArucoDetector, rgb: np.ndarray, T_true: np.ndarray, t: float | None) -> dict:
-    bgr = np.ascontiguousarray(rgb[:, :, ::-1])
+def measure(det: ArucoDetector, bgr: np.ndarray, T_true: np.ndarray, t: float | None) -> dict:
     t0 = time.perf_counter()
     dets = det.detect(bgr, t)
     ms = 1e3 * (time.perf_counter() - t0)
@@ -117,50 +82,39 @@ def measure(det: ArucoDetector, rgb: np.ndarray, T_true: np.ndarray, t: float | 
         "ang": ang,
         "flip": bool(ang > alt + FLIP_MARGIN_DEG),
         "choice": d.choice,
+        "ratio": d.ambiguity_ratio,
     }
 
 
-def render_view(client: int, T_world_cam: np.ndarray, K: np.ndarray, supersample: int) -> np.ndarray:
-    """BGR frame from pybullet; with ``supersample`` > 1 rendered at that many times the size through the scaled
-    camera and area-averaged down (pixels integrate light as a sensor's do; TinyRenderer alone does not
-    anti-alias, which quantises a square-on edge to whole pixels)."""
-    f = int(supersample)
-    Kf = K.copy()
-    Kf[:2, :2] *= f
-    Kf[:2, 2] = f * (K[:2, 2] + 0.5) - 0.5
-    rgb = render(client, T_world_cam, Kf, W * f, H * f).rgb
-    if f > 1:
-        rgb = cv2.resize(rgb, (W, H), interpolation=cv2.INTER_AREA)
-    return np.ascontiguousarray(rgb[:, :, ::-1])
-
-
-def sweep(client: int, det: ArucoDetector, K: np.ndarray, supersample: int, samples: int, seed: int):
+def sweep(world: World, det: ArucoDetector, samples: int, seed: int):
     """Single frames over the (distance, angle) grid, then one sequence per angle (0.5 -> 4 m, 0.1 m steps)."""
     rng = np.random.default_rng(seed)
-    centre = T_WORLD_MARKER[:3, 3]
+    T_wm = world.markers[0].T_world_marker
+    centre, right, up = T_wm[:3, 3], T_wm[:3, 0], T_wm[:3, 1]
+    f = world.camera.K[0, 0]
+
+    def frame(T_wc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        rgb, _ = world.camera.render(T_wc)
+        return np.ascontiguousarray(rgb[:, :, ::-1]), np.linalg.inv(T_wc) @ T_wm
+
     cells: dict[tuple[float, float], list[dict]] = {}
     for dist in DISTANCES:
         for ang in ANGLES:
             rows = []
             for _ in range(samples):
                 # aim off the centre: the marker lands anywhere within the middle half of the image
-                off = rng.uniform(-1, 1, 2) * np.array([0.25 * W, 0.25 * H]) / K[0, 0] * dist
-                aim = centre + off[0] * np.array([0.0, 1.0, 0.0]) + off[1] * np.array([0.0, 0.0, 1.0])
-                T_wc = camera_pose(dist, ang, aim)
+                off = rng.uniform(-1, 1, 2) * np.array([0.25 * W, 0.25 * H]) / f * dist
+                T_wc = camera_pose(T_wm, dist, ang, centre + off[0] * right + off[1] * up)
                 det.reset()
-                img = render_view(client, T_wc, K, supersample)
-                rows.append(measure(det, img, np.linalg.inv(T_wc) @ T_WORLD_MARKER, None))
+                rows.append(measure(det, *frame(T_wc), None))
             cells[(dist, ang)] = rows
     seq: dict[float, list[dict]] = {}
     for ang in ANGLES:
         det.reset()
         rows = []
         for i, dist in enumerate(np.arange(0.5, 4.0001, 0.1)):
-            T_wc = camera_pose(float(dist), ang, centre)
-            img = render_view(client, T_wc, K, supersample)
-            rows.append(
-                measure(det, img, np.linalg.inv(T_wc) @ T_WORLD_MARKER, i / 30.0) | {"dist": float(dist)}
-            )
+            T_wc = camera_pose(T_wm, float(dist), ang, centre)
+            rows.append(measure(det, *frame(T_wc), i / 30.0) | {"dist": float(dist)})
         seq[ang] = rows
     return cells, seq
 
@@ -188,50 +142,54 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="out/aruco_accuracy")
     ap.add_argument("--samples", type=int, default=3, help="views per (distance, angle) cell")
-    ap.add_argument("--supersample", type=int, default=3, help="render supersampling of the main sweep")
+    ap.add_argument("--supersample", type=int, default=3, help="camera supersampling of the main sweep")
     ap.add_argument("--no-aliased", action="store_true", help="skip the second sweep at one sample per pixel")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
 
-    K = intrinsics_from_fov(W, H, VFOV)
-    camera = CameraModel.from_projection_matrix(projection_matrix(K, W, H), W, H)  # the renderer's own camera
     config = ArucoConfig(dictionary=DICT, marker_size=SIZE)
-    det = ArucoDetector(config, camera)
-    client = pb.connect(pb.DIRECT)
+    worlds = [make_world(args.supersample)] + ([] if args.no_aliased else [make_world(1)])
     try:
-        with tempfile.TemporaryDirectory() as tmp:
-            build_scene(client, Path(tmp))
-        cells, seq = sweep(client, det, K, args.supersample, args.samples, args.seed)
-        centre = T_WORLD_MARKER[:3, 3]
+        K = worlds[0].camera.K
+        camera = CameraModel.from_projection_matrix(projection_matrix(K, W, H), W, H)  # the renderer's camera
+        det = ArucoDetector(config, camera)
+        cells, seq = sweep(worlds[0], det, args.samples, args.seed)
+        T_wm = worlds[0].markers[0].T_world_marker
         timing_frames = [
-            render_view(client, camera_pose(d, a, centre), K, args.supersample)
+            np.ascontiguousarray(worlds[0].camera.render(camera_pose(T_wm, d, a, T_wm[:3, 3]))[0][:, :, ::-1])
             for d in (0.5, 1.0, 2.0, 3.0, 4.0)
             for a in (0.0, 45.0)
         ]
         timing = time_detection(det, timing_frames)
-        aliased = None if args.no_aliased else sweep(client, det, K, 1, args.samples, args.seed)
+        aliased = sweep(worlds[1], det, args.samples, args.seed) if len(worlds) > 1 else None
     finally:
-        pb.disconnect(client)
+        for w in worlds:
+            w.close()
 
     summary = summarise(cells, seq)
     summary["supersample"] = args.supersample
     summary["ms_per_frame_median"] = timing["ms_median"]
     summary["ms_per_frame_max"] = timing["ms_max"]
     summary["targets"]["le_10ms_per_frame"] = timing["ms_max"] <= 10.0
-    print(f"== rendered at {args.supersample}x{args.supersample} samples per pixel, area-averaged")
+    label = f"{args.supersample}x{args.supersample} samples per pixel"
+    print(f"== camera at {label}, averaged")
     print_table(cells, seq)
-    plot(cells, seq, out / f"aruco_accuracy_ss{args.supersample}.png")
+    plot(cells, seq, out / f"aruco_accuracy_ss{args.supersample}.png", label)
     if aliased is not None:
-        print("== rendered at 1 sample per pixel (TinyRenderer as is: aliased edges)")
+        print("== camera at 1 sample per pixel (the sim camera's default: aliased edges)")
         print_table(*aliased)
-        plot(*aliased, out / "aruco_accuracy_ss1.png")
-        a = summarise(*aliased)
-        summary["aliased"] = {k: v for k, v in a.items() if k != "targets"}
-    (out / "results.json").write_text(
-        json.dumps({"summary": summary, "config": config.__dict__}, indent=2) + "\n"
-    )
+        plot(*aliased, out / "aruco_accuracy_ss1.png", "1 sample per pixel")
+        summary["aliased"] = {k: v for k, v in summarise(*aliased).items() if k != "targets"}
+    doc = {
+        "summary": summary,
+        "config": config.__dict__,
+        "timing": timing,
+        "cells": {f"{d}m_{a}deg": rows for (d, a), rows in cells.items()},
+        "sequences": {f"{a}deg": rows for a, rows in seq.items()},
+    }
+    (out / "results.json").write_text(json.dumps(doc, indent=1) + "\n")
     print(json.dumps(summary))
     return 0
 
@@ -275,6 +233,12 @@ def summarise(cells, seq) -> dict:
             ],
             "ang",
         ),
+        "max_angle_err_deg_upto_3m_by_angle": {
+            f"{a:.0f}": _agg(
+                [r for (d, b), rows in cells.items() if d <= 3.0 and b == a for r in rows], "ang"
+            )
+            for a in ANGLES
+        },
     }
     s["targets"] = {
         "pos_err_le_2pct_upto_3m": s["max_pos_err_pct_upto_3m"] <= 2.0,
@@ -309,7 +273,7 @@ def print_table(cells, seq) -> None:
         )
 
 
-def plot(cells, seq, path: Path) -> None:
+def plot(cells, seq, path: Path, label: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -338,7 +302,7 @@ def plot(cells, seq, path: Path) -> None:
         ax.set_xlabel("distance (m)")
         ax.grid(alpha=0.3)
     axes[0].legend(title="view angle")
-    fig.suptitle(f"{DICT} {SIZE} m marker, {W}x{H} {VFOV:.0f} deg vFOV, pybullet TinyRenderer")
+    fig.suptitle(f"{DICT} {SIZE} m marker, sim camera {W}x{H} {VFOV:.0f} deg vFOV (TinyRenderer), {label}")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

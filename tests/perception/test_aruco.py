@@ -272,3 +272,32 @@ def test_sequence_through_ambiguous_views_does_not_flip():
         choices.append(d.choice)
     assert flips == 0
     assert "previous" in choices and choices[0] == "error"
+
+
+@pytest.mark.parametrize("supersample", [1, 3])
+def test_pose_in_the_simulator(supersample):
+    """A marker box in sim.world, seen by the simulated camera (TinyRenderer) from known poses."""
+    from sim.camera import look_at
+    from sim.sensors import CameraConfig
+    from sim.world import World
+    from sim.world_spec import MarkerBox, MarkerSpec, WorldSpec
+
+    marker = MarkerSpec("DICT_ARUCO_ORIGINAL", 5, SIZE, face="-x", height=0.3, quiet_zone=0.03)
+    spec = WorldSpec(
+        name="aruco-test", marker_boxes=(MarkerBox(0.0, 0.0, markers=(marker,)),), robot_start=(6, 6, 0)
+    )
+    with World(spec, camera=CameraConfig(supersample=supersample)) as world:
+        T_wm = world.markers[0].T_world_marker
+        cam = CameraModel(world.camera.K, width=W, height=H)
+        det = ArucoDetector(ArucoConfig(marker_size=SIZE), cam)
+        for dist, ang in [(0.8, 30.0), (1.2, 45.0), (1.0, 20.0)]:
+            a = np.radians(ang)
+            eye = T_wm[:3, 3] + dist * (np.cos(a) * T_wm[:3, 2] + np.sin(a) * T_wm[:3, 0])
+            T_wc = look_at(eye, T_wm[:3, 3] + [0.0, 0.03, 0.02])
+            rgb, _ = world.camera.render(T_wc)
+            T = np.linalg.inv(T_wc) @ T_wm
+            det.reset()
+            dets = det.detect(np.ascontiguousarray(rgb[:, :, ::-1]))
+            assert [d.id for d in dets] == [5]
+            assert np.linalg.norm(dets[0].tvec - T[:3, 3]) <= 0.01 * dist
+            assert rotation_angle_deg(dets[0].T_cam_marker[:3, :3], T[:3, :3]) <= 2.0
