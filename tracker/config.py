@@ -75,15 +75,14 @@ class DetectionConfig:
 class TrackingConfig:
     max_model_distance: float = 3.0  # §3.3.1: data points more than 3 px from every model point are dropped
     min_data_points: int = 3  # §3.4: too few data points -> ICP cannot run; count not given
-    max_starved_frames: int = (
-        0  # event frames a feature may go without enough data points before it is dropped
-    )
-    border_margin: int = (
-        0  # extra px beyond half a patch at which a feature counts as too close to the border (§3.4)
-    )
-    max_step: float = (
-        0.0  # px; a feature moved further than this by one ICP is dropped (0: no limit; not in the paper)
-    )
+    # event frames a feature may go without enough data points before it is dropped
+    max_starved_frames: int = 0
+    # extra px beyond half a patch at which a feature counts as too close to the border (§3.4)
+    border_margin: int = 0
+    # px; > 0: a feature is dropped only this close to the image edge, its patch clipped to the image
+    edge_distance: float = 0.0
+    # px; a feature moved further than this by one ICP is dropped (0: no limit; not in the paper)
+    max_step: float = 0.0
 
     def __post_init__(self) -> None:
         if not self.max_model_distance > 0:
@@ -116,16 +115,13 @@ class IcpConfig:
 
 @dataclass(frozen=True)
 class ReinitConfig:
-    min_fraction: float = (
-        0.7  # §3.4: reinitialise below 70 % of the features detected at the last initialisation
-    )
+    # §3.4: reinitialise below 70 % of the features detected at the last initialisation
+    min_fraction: float = 0.7
     min_features: int = 4  # §3.4: a detection with fewer features is skipped (the paper gives no number)
-    keep_tracks: bool = (
-        False  # False: a reinitialisation replaces all features (§3.4); True: survivors keep going
-    )
-    frame: Literal["closest", "next"] = (
-        "closest"  # §3.4: the frame closest in time; "next": the first frame after
-    )
+    # False: a reinitialisation replaces all features (§3.4); True: survivors keep going
+    keep_tracks: bool = False
+    # §3.4: the frame closest in time; "next": the first frame after
+    frame: Literal["closest", "next"] = "closest"
 
     def __post_init__(self) -> None:
         if not 0 <= self.min_fraction <= 1:
@@ -168,7 +164,7 @@ def _default() -> TrackerConfig:
     return replace(
         base,
         detection=replace(base.detection, subpixel_edges=True, subpixel_corners=True),
-        tracking=replace(base.tracking, max_starved_frames=3, max_step=4.0),
+        tracking=replace(base.tracking, max_starved_frames=3, max_step=4.0, edge_distance=2.0),
         icp=replace(base.icp, transform="translation"),
         backend="numpy",
         reinit=replace(base.reinit, keep_tracks=True, frame="next"),
