@@ -361,6 +361,7 @@ def run_sim_node(
     stopped. ``record``: also write an MCAP file of the same topics."""
     import rclpy
     from geometry_msgs.msg import Twist
+    from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
     from perception.recording import McapRecorder
@@ -379,7 +380,10 @@ def run_sim_node(
     try:
         session = SimSession(cfg, sinks, say=say)
 
+        received = [0]
+
         def on_cmd(msg) -> None:
+            received[0] += 1
             if not session.command(*twist_to_cmd(msg)):
                 node.get_logger().warning("/cmd_vel ignored: the mission drives the robot", once=True)
 
@@ -389,8 +393,14 @@ def run_sim_node(
             f"eventbot-ros sim: world {cfg.world!r}, camera {c.width}x{c.height} @ {c.rate_hz:g} Hz, "
             f"{'mission' if cfg.mission else '/cmd_vel'} drives, real-time factor {cfg.real_time_factor:g}"
         )
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
         while rclpy.ok() and not session.done:
-            rclpy.spin_once(node, timeout_sec=0.0)
+            for _ in range(50):  # drain the queued commands: the latest one counts
+                before = received[0]
+                executor.spin_once(timeout_sec=0.0)
+                if received[0] == before:
+                    break
             session.step()
         reason = session.reason or reason
     except KeyboardInterrupt:

@@ -1,0 +1,55 @@
+"""eventbot-ros without the extra, argument errors, and where rclpy may be imported."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from perception.ros import cli
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_without_the_extra_it_says_how_to_install(monkeypatch, capsys):
+    monkeypatch.setattr(cli, "available", lambda: False)
+    assert cli.main(["sim", "--max-sim-time", "1"]) == 1
+    assert 'pip install -e ".[ros]"' in capsys.readouterr().err
+    assert cli.main(["aruco"]) == 1
+
+
+@pytest.mark.parametrize("argv", [["sim", "--camera-size", "0x3"], ["sim", "--camera-size", "big"], ["nope"]])
+def test_bad_arguments(argv):
+    with pytest.raises(SystemExit) as e:
+        cli.main(argv)
+    assert e.value.code == 2
+
+
+def test_bad_config_is_an_error(monkeypatch, capsys):
+    monkeypatch.setattr(cli, "available", lambda: True)
+    assert cli.main(["sim", "--rate", "-1"]) == 2
+    assert "real_time_factor" in capsys.readouterr().err
+
+
+def test_rclpy_only_inside_perception_ros():
+    pattern = re.compile(r"^\s*(import rclpy|from rclpy)", re.M)
+    offenders = []
+    for pkg in ("tracker", "sim", "perception", "behaviors"):
+        for f in (ROOT / pkg).rglob("*.py"):
+            if "ros" not in f.relative_to(ROOT).parts[1:-1] and pattern.search(f.read_text()):
+                offenders.append(str(f.relative_to(ROOT)))
+    assert offenders == []
+
+
+def test_recording_and_the_sim_session_work_without_rclpy():
+    code = (
+        "import sys; sys.modules['rclpy'] = None\n"
+        "import perception.recording, perception.ros, perception.ros.sim_node\n"
+        "assert perception.ros.available() is False\n"
+        "print('ok')\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr

@@ -1,0 +1,214 @@
+"""MCAP recordings: a short simulated run written with ROS 2 encodings and read back (no rclpy needed)."""
+
+from __future__ import annotations
+
+import re
+import sys
+from collections import Counter, defaultdict
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mcap")
+pytest.importorskip("mcap_ros2")
+
+from ros_world import CAMERA_RATE, CAMERA_SIZE, true_T_cam_marker  # noqa: E402
+
+from perception.recording import (  # noqa: E402
+    TOPICS,
+    McapRecorder,
+    RecordingError,
+    image_msg,
+    message_types,
+    schema_text,
+)
+from perception.ros.sim_node import SimBridgeConfig, SimSession  # noqa: E402
+
+
+def _read(path: Path):
+    """{topic: [decoded messages]}, {topic: (schema name, schema encoding, message encoding)}, log times."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    msgs, kinds, times = defaultdict(list), {}, defaultdict(list)
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for schema, channel, message, decoded in reader.iter_decoded_messages():
+            msgs[channel.topic].append(decoded)
+            kinds[channel.topic] = (schema.name, schema.encoding, channel.message_encoding)
+            times[channel.topic].append(message.log_time)
+    return msgs, kinds, times
+
+
+def _run(cfg: SimBridgeConfig, path: Path, drive_after: float | None = None) -> tuple[SimSession, Counter]:
+    with McapRecorder(path) as rec:
+        s = SimSession(cfg, [rec])
+        try:
+            while not s.done:
+                if drive_after is not None and s.time >= drive_after:
+                    s.command(0.25, 0.0)
+                s.step()
+        finally:
+            s.close()
+    return s, Counter(rec.counts)
+
+
+@pytest.fixture(scope="module")
+def run(world_file, tmp_path_factory):
+    path = tmp_path_factory.mktemp("rec") / "run.mcap"
+    cfg = SimBridgeConfig(
+        world=str(world_file),
+        camera_size=CAMERA_SIZE,
+        camera_rate=CAMERA_RATE,
+        real_time_factor=0.0,
+        max_sim_time=2.0,
+    )
+    session, counts = _run(cfg, path, drive_after=1.0)
+    msgs, kinds, times = _read(path)
+    return session, counts, msgs, kinds, times
+
+
+def test_topics_types_and_counts(run):
+    session, counts, msgs, kinds, _ = run
+    expected = {
+        "/clock",
+        "/camera/image_raw",
+        "/camera/camera_info",
+        "/scan",
+        "/odom",
+        "/tf",
+        "/tf_static",
+        "/map",
+        "/aruco/poses",
+        "/aruco/markers",
+    }
+    assert set(msgs) == expected
+    for topic in expected:
+        assert kinds[topic] == (TOPICS[topic], "ros2msg", "cdr"), topic
+        assert len(msgs[topic]) == counts[topic], topic
+    n = {k: len(v) for k, v in msgs.items()}
+    steps = round(2.0 / session.cfg.clock_dt)
+    assert n["/clock"] == steps + 1
+    assert 20 <= n["/camera/image_raw"] <= 21  # 10 Hz over 2 s of sim time
+    assert n["/camera/camera_info"] == n["/camera/image_raw"] == n["/aruco/poses"] == n["/aruco/markers"]
+    assert 20 <= n["/scan"] <= 21  # 10 Hz
+    assert 100 <= n["/odom"] <= 101  # 50 Hz
+    assert 2 <= n["/map"] <= 3  # once per sim second
+    assert n["/tf"] == n["/odom"] + n["/map"]  # odom -> base_link, map -> odom
+    assert n["/tf_static"] == 1
+
+
+def test_contents(run, world_file):
+    _, _, msgs, _, times = run
+    img = msgs["/camera/image_raw"][0]
+    w, h = CAMERA_SIZE
+    assert (img.width, img.height, img.encoding, img.step) == (w, h, "rgb8", 3 * w)
+    assert len(img.data) == w * h * 3
+    info = msgs["/camera/camera_info"][0]
+    K = np.array(info.k).reshape(3, 3)
+    assert K[0, 0] > 0 and abs(K[0, 2] - (w - 1) / 2) < 1.0 and info.header.frame_id == img.header.frame_id
+    scan = msgs["/scan"][0]
+    assert len(scan.ranges) == 360 and scan.range_max == pytest.approx(8.0)
+    grid = msgs["/map"][-1]
+    assert len(grid.data) == grid.info.width * grid.info.height
+    assert {0, 100} <= set(np.unique(np.array(grid.data, dtype=np.int8)).tolist())
+    # log times are sim times, non-decreasing per topic
+    for topic, ts in times.items():
+        assert all(a <= b for a, b in zip(ts, ts[1:])), topic
+    # the marker pose while the robot stands still, against the ground truth
+    T_true = true_T_cam_marker(world_file)
+    static = [m for m in msgs["/aruco/poses"] if m.header.stamp.sec == 0 and m.header.stamp.nanosec < 9e8]
+    poses = [m.poses[0] for m in static if m.poses]
+    assert len(poses) >= 5
+    p = np.array([[q.position.x, q.position.y, q.position.z] for q in poses])
+    err = np.linalg.norm(p - T_true[:3, 3], axis=1)
+    assert np.median(err) < 0.05, err
+    markers = msgs["/aruco/markers"][len(static) - 1].markers
+    assert [m.id for m in markers] == [3] and markers[0].ns == "aruco"
+    # /cmd-driven motion after 1 s shows in the odometry
+    odom = msgs["/odom"]
+    assert odom[-1].pose.pose.position.x - odom[0].pose.pose.position.x > 0.1
+    tf = msgs["/tf_static"][0].transforms
+    assert {t.child_frame_id for t in tf} == {"camera_optical_frame", "laser"}
+
+
+def test_mission_tree_is_recorded(world_file, tmp_path):
+    path = tmp_path / "mission.mcap"
+    cfg = SimBridgeConfig(
+        world=str(world_file),
+        camera_size=CAMERA_SIZE,
+        camera_rate=CAMERA_RATE,
+        real_time_factor=0.0,
+        max_sim_time=1.5,
+        mission=True,
+    )
+    session, _ = _run(cfg, path)
+    msgs, kinds, _ = _read(path)
+    trees = msgs["/mission/tree"]
+    assert kinds["/mission/tree"][0] == "std_msgs/msg/String"
+    assert 3 <= len(trees) <= 5  # every 0.5 s of sim time
+    assert "Detect_ArUco" in trees[-1].data and "Task" in trees[-1].data
+    # the tree's detector writes the detections: the marker in front of the robot is seen
+    assert any(m.poses for m in msgs["/aruco/poses"])
+    assert not session.command(0.3, 0.0)  # the mission drives: outside commands are refused
+
+
+def test_events_topic(world_file, tmp_path):
+    path = tmp_path / "events.mcap"
+    cfg = SimBridgeConfig(
+        world=str(world_file),
+        camera_size=CAMERA_SIZE,
+        camera_rate=CAMERA_RATE,
+        real_time_factor=0.0,
+        max_sim_time=1.0,
+        events=True,
+        aruco=False,
+    )
+    _run(cfg, path, drive_after=0.0)
+    msgs, _, _ = _read(path)
+    assert "/aruco/poses" not in msgs
+    frames = msgs["/camera/events"]
+    assert len(frames) == len(msgs["/camera/image_raw"]) - 1  # the first frame only sets the reference
+    img = np.frombuffer(bytes(frames[-1].data), np.uint8).reshape(frames[-1].height, frames[-1].width, 3)
+    coloured = np.any(img != 255, axis=2).mean()
+    assert 0.001 < coloured < 0.9  # the moving robot sees edges change, not the whole image
+
+
+def test_schemas_parse_and_match_the_installed_definitions():
+    from mcap_ros2._dynamic import generate_dynamic
+
+    share = Path(sys.prefix) / "share"
+    compared = 0
+    for name in message_types():
+        assert name in generate_dynamic(name, schema_text(name))
+        pkg, _, typ = name.split("/")
+        f = share / pkg / "msg" / f"{typ}.msg"
+        if not f.exists():  # without the [ros] extra (or tf2_msgs) there is nothing to compare with
+            continue
+        lines = [re.sub(r"\s+", " ", ln.split("#")[0]).strip() for ln in f.read_text().splitlines()]
+        ours = schema_text(name).split("=" * 80)[0].strip().splitlines()
+        assert [ln for ln in lines if ln] == ours, name
+        compared += 1
+    if compared == 0:
+        pytest.skip("no installed ROS message definitions to compare with")
+
+
+def test_bad_inputs(tmp_path):
+    with pytest.raises(RecordingError, match="no message definition"):
+        schema_text("nope_msgs/msg/Nothing")
+    with pytest.raises(RecordingError, match="uint8"):
+        image_msg(np.zeros((4, 4, 3), dtype=np.float32), 0.0, "cam")
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    with pytest.raises(RecordingError, match="cannot open"):
+        McapRecorder(blocker / "sub" / "run.mcap")
+    rec = McapRecorder(tmp_path / "a.mcap")
+    with pytest.raises(RecordingError, match="unknown topic"):
+        rec.emit("/nope", {}, 0.0)
+    rec.write_clock(0.5)
+    rec.close()
+    with pytest.raises(RecordingError, match="closed"):
+        rec.write_clock(1.0)
+    msgs, _, times = _read(tmp_path / "a.mcap")
+    assert times["/clock"] == [500_000_000] and msgs["/clock"][0].clock.nanosec == 500_000_000
