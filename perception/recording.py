@@ -522,6 +522,44 @@ class McapRecorder(MessageSink):
         self.close()
 
 
+class RunRecorder(McapRecorder):
+    """An :class:`McapRecorder` for a mission loop: after every tree tick call :meth:`tick`, which writes
+    ``/clock`` and, at their periods of sim time, ``/map`` (+ map -> odom) and ``/mission/tree``."""
+
+    def __init__(
+        self,
+        path: str | Path,
+        map_period: float = 1.0,  # s; slam_toolbox publishes every 5 s, a short run wants more
+        tree_period: float = 0.5,  # s; py_trees_ros publishes the tree on change, at most every tick
+        frames: Frames = Frames(),
+    ):
+        if not (map_period > 0 and tree_period > 0):
+            raise RecordingError(
+                f"map_period and tree_period must be positive, got {map_period}, {tree_period}"
+            )
+        super().__init__(path, frames)
+        self.map_period, self.tree_period = float(map_period), float(tree_period)
+        self._next_map = self._next_tree = 0.0
+
+    def tick(
+        self,
+        t: float,
+        tree: str | Callable[[], str] | None = None,
+        grid=None,
+        T_map_odom=None,
+        final: bool = False,
+    ) -> None:
+        """``tree``: the unicode tree, or a function making it (called only when due); ``final``: write the
+        map and tree now whatever the period."""
+        self.write_clock(t)
+        if grid is not None and (final or t + 1e-9 >= self._next_map):
+            self._next_map = t + self.map_period
+            self.write_map(grid, t, T_map_odom)
+        if tree is not None and (final or t + 1e-9 >= self._next_tree):
+            self._next_tree = t + self.tree_period
+            self.write_tree(tree() if callable(tree) else tree, t)
+
+
 def recording_detector_factory(factory: Callable, sink: MessageSink) -> Callable:
     """Wrap a ``detector_factory(image) -> detector`` so that every ``detect(image, t)`` call also writes the
     detections to ``sink`` (``/aruco/poses`` and ``/aruco/markers``, stamped with ``t``)."""

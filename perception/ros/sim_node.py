@@ -207,8 +207,12 @@ class SimSession:
 
     def _build_events(self):
         from sim.event_camera import EventCamera
+        from tracker.config import preset
+        from tracker.pipeline import ListFrameSource, Tracker
 
         c = self.camera_config
+        self.frames = ListFrameSource()
+        self.tracker = Tracker(preset("default"), (c.width, c.height), self.frames)
         return EventCamera(c.width, c.height, rng=np.random.default_rng(self.cfg.seed + 1))
 
     # ------------------------------------------------------------------------------------------------ running
@@ -292,10 +296,13 @@ class SimSession:
         gray = cv2.cvtColor(np.asarray(img.rgb), cv2.COLOR_RGB2GRAY)
         first = not math.isfinite(self.events.time)  # the first frame only sets the reference levels
         ev = self.events.feed(img.stamp, gray)
+        self.frames.add(img.stamp, gray)
         if first:
             return
         c = self.camera_config
         self.out.write_events(ev, c.width, c.height, img.stamp)
+        for r in self.tracker.step(ev):  # the paper's tracker on the synthetic events
+            self.out.write_features(r.positions, r.frame.t)
 
     def _pace(self, t: float) -> None:
         rtf = self.cfg.real_time_factor

@@ -19,6 +19,7 @@ from perception.recording import (  # noqa: E402
     TOPICS,
     McapRecorder,
     RecordingError,
+    RunRecorder,
     image_msg,
     message_types,
     schema_text,
@@ -173,6 +174,34 @@ def test_events_topic(world_file, tmp_path):
     img = np.frombuffer(bytes(frames[-1].data), np.uint8).reshape(frames[-1].height, frames[-1].width, 3)
     coloured = np.any(img != 255, axis=2).mean()
     assert 0.001 < coloured < 0.9  # the moving robot sees edges change, not the whole image
+    feats = msgs["/tracker/features"]
+    assert feats and max(len(f.points) for f in feats) >= 1  # the tracker follows features in the events
+    assert all(0 <= p.x < CAMERA_SIZE[0] and 0 <= p.y < CAMERA_SIZE[1] for f in feats for p in f.points)
+
+
+def test_run_recorder_periods(tmp_path):
+    """The mission loop's recorder: /clock every tick, the map and the tree at their periods of sim time."""
+    from perception.mapping import OccupancyGrid
+
+    grid = OccupancyGrid.around((0.0, 0.0, 2.0, 1.0))
+    grid.integrate_scan((1.0, 0.5, 0.0), np.array([0.0, 1.5]), np.array([0.8, 0.4]), 8.0)
+    made = []
+
+    def tree() -> str:
+        made.append(1)
+        return "Mission\n└── Task"
+
+    with RunRecorder(tmp_path / "m.mcap", map_period=1.0, tree_period=0.5) as rec:
+        for k in range(31):  # 3 s at 10 Hz
+            rec.tick(0.1 * k, tree, grid, (0.0, 0.0, 0.0), final=k == 30)
+    msgs, _, _ = _read(tmp_path / "m.mcap")
+    assert len(msgs["/clock"]) == 31
+    assert len(msgs["/map"]) == 4  # t = 0, 1, 2, and the final tick at 3
+    assert len(msgs["/mission/tree"]) == len(made) == 7  # every 0.5 s, the tree made only when due
+    assert msgs["/mission/tree"][0].data.startswith("Mission")
+    assert len(msgs["/tf"]) == 4  # map -> odom with each map
+    with pytest.raises(RecordingError, match="positive"):
+        RunRecorder(tmp_path / "x.mcap", map_period=0.0)
 
 
 def test_schemas_parse_and_match_the_installed_definitions():
