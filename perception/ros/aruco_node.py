@@ -12,6 +12,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import rclpy
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
@@ -115,7 +116,7 @@ def run_aruco_node(name: str = "aruco", args: list[str] | None = None, overrides
     node = ArucoNode(name, parameter_overrides=params)
     try:
         rclpy.spin(node)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, ExternalShutdownException):  # Ctrl-C / SIGTERM
         pass
     finally:
         node.destroy_node()

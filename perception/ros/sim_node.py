@@ -41,7 +41,7 @@ class SimBridgeConfig:
     real_time_factor: float = 1.0  # sim seconds per wall second to pace to; 0: as fast as possible
     max_sim_time: float | None = None  # s; None: run until stopped (or the mission ends)
     mission: bool = False  # run the behaviour tree; /cmd_vel is then ignored
-    aruco: bool = True  # run the detector on every image (without --mission; the tree detects otherwise)
+    aruco: bool = True  # publish detections (False: leave /aruco/* to an ``eventbot-ros aruco`` node)
     events: bool = False  # event frames (synthetic DVS fed with the camera frames) and tracked features
     dictionary: str | None = None  # target / detector dictionary; None: the world's first marker
     target_id: int | None = None
@@ -202,7 +202,9 @@ class SimSession:
         init_blackboard()
         self.root = build_tree(tree_cfg)
         self.tree = py_trees.trees.BehaviourTree(self.root)
-        factory = recording_detector_factory(self._detector_factory(), self.out)
+        factory = self._detector_factory()
+        if self.cfg.aruco:  # the tree's detections on /aruco/*
+            factory = recording_detector_factory(factory, self.out)
         self.tree.setup(robot=self.robot, slam=self.slam, detector_factory=factory)
 
     def _build_events(self):
@@ -368,7 +370,7 @@ def run_sim_node(
     stopped. ``record``: also write an MCAP file of the same topics."""
     import rclpy
     from geometry_msgs.msg import Twist
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
     from perception.recording import McapRecorder
@@ -410,7 +412,7 @@ def run_sim_node(
                     break
             session.step()
         reason = session.reason or reason
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, ExternalShutdownException):  # Ctrl-C / SIGTERM
         reason = "interrupted"
     finally:
         if session is not None:
