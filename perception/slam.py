@@ -82,6 +82,27 @@ def _kabsch_2d(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
     return T
 
 
+def _point_to_line_step(src: np.ndarray, dst: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """Linearised least squares for (dx, dy, dtheta) minimising sum (n . (R p + t - q))^2."""
+    a = normals[:, 1] * src[:, 0] - normals[:, 0] * src[:, 1]  # d/dtheta of n . (R p) at theta = 0
+    J = np.stack([normals[:, 0], normals[:, 1], a], axis=1)
+    r = np.einsum("ij,ij->i", normals, dst - src)
+    H = J.T @ J + 1e-9 * np.eye(3)
+    dx, dy, th = np.linalg.solve(H, J.T @ r)
+    c, s = np.cos(th), np.sin(th)
+    return np.array([[c, -s, dx], [s, c, dy], [0.0, 0.0, 1.0]])
+
+
+def estimate_normals(points: np.ndarray, tree: cKDTree, k: int = 6) -> np.ndarray:
+    """Unit normals of 2-D points from the PCA of their ``k`` nearest neighbours."""
+    k = min(k, len(points))
+    _, idx = tree.query(points, k=k)
+    nb = points[idx] - points[idx].mean(axis=1, keepdims=True)
+    cov = np.einsum("nki,nkj->nij", nb, nb)
+    _, vecs = np.linalg.eigh(cov)
+    return vecs[:, :, 0]  # eigenvector of the smallest eigenvalue
+
+
 def icp_2d(
     source: np.ndarray,
     target_tree: cKDTree,
@@ -91,8 +112,12 @@ def icp_2d(
     min_correspondence: float = 0.08,
     max_iterations: int = 30,
     tolerance: float = 1e-5,
+    target_normals: np.ndarray | None = None,
 ) -> IcpResult:
-    """Point-to-point ICP of N x 2 ``source`` onto ``target``; the gate shrinks from max to min correspondence."""
+    """ICP of N x 2 ``source`` onto ``target``; the gate shrinks from max to min correspondence.
+
+    Point-to-point (Kabsch step) by default; point-to-line when ``target_normals`` are given (Censi's PL-ICP
+    metric, much less biased on sparse wall samples)."""
     T = np.eye(3) if init is None else np.asarray(init, dtype=np.float64).copy()
     src = np.asarray(source, dtype=np.float64)
     if src.ndim != 2 or src.shape[1] != 2 or len(src) < 3:
@@ -106,9 +131,14 @@ def icp_2d(
         frac = float(ok.mean())
         if ok.sum() < 3:
             break
-        dT = _kabsch_2d(moved[ok], target[idx[ok]])
+        if target_normals is None:
+            dT = _kabsch_2d(moved[ok], target[idx[ok]])
+            rmse = float(np.sqrt(np.mean(d[ok] ** 2)))
+        else:
+            n = target_normals[idx[ok]]
+            dT = _point_to_line_step(moved[ok], target[idx[ok]], n)
+            rmse = float(np.sqrt(np.mean(np.einsum("ij,ij->i", n, target[idx[ok]] - moved[ok]) ** 2)))
         T = dT @ T
-        rmse = float(np.sqrt(np.mean(d[ok] ** 2)))
         step = np.hypot(dT[0, 2], dT[1, 2]) + abs(np.arctan2(dT[1, 0], dT[0, 0]))
         gate = max(min_correspondence, 0.7 * gate)
         if step < tolerance and gate <= min_correspondence:
@@ -126,7 +156,14 @@ class SlamConfig:
     keyframe_angle: float = np.radians(
         20.0
     )  # rad turned before a new keyframe (slam_toolbox minimum_travel_heading)
-    submap_keyframes: int = 10  # keyframes whose points form the registration target
+    # Registration target: the points of all keyframes, one per voxel, the earliest observation of a voxel kept
+    # (so that revisited places are matched against the map as first seen, which bounds the drift), limited to
+    # ``submap_radius`` around the predicted pose. ``submap_keyframes`` > 0 uses only the last that many instead.
+    submap_keyframes: int = 0
+    # "point_to_point" (Besl & McKay) or "point_to_line" (Censi 2008); point-to-point against 5 cm map samples
+    # leaves ~0.5 deg of yaw noise per match, which the map then inherits, so point-to-line is the default
+    metric: str = "point_to_line"
+    submap_radius: float = 9.0  # m, lidar range 8 m plus the motion between scans
     voxel: float = 0.05  # m, downsampling of the submap (grid resolution)
     max_correspondence: float = 0.3  # m, initial ICP gate (covers odometry error between scans)
     min_correspondence: float = 0.08  # m, final ICP gate
@@ -182,6 +219,13 @@ class ScanMatchingSlam:
         self._odom: list[np.ndarray] = []
         self._tree: cKDTree | None = None
         self._target: np.ndarray | None = None
+        self._map_points = np.zeros((0, 2))
+        self._normals: np.ndarray | None = None
+        if self.config.metric not in ("point_to_point", "point_to_line"):
+            raise SlamError(
+                f"SlamConfig.metric must be point_to_point or point_to_line, got {self.config.metric!r}"
+            )
+        self._voxels: set[tuple[int, int]] = set()
 
     # --- odometry history ------------------------------------------------------------------------------------
     def add_odometry(self, t: float, pose) -> None:
@@ -251,6 +295,7 @@ class ScanMatchingSlam:
                 max_correspondence=c.max_correspondence,
                 min_correspondence=c.min_correspondence,
                 max_iterations=c.max_iterations,
+                target_normals=self._normals,
             )
             cand = se2_from_matrix(res.T)
             corr = se2_compose(se2_inverse(predicted), cand)  # 4. accept only plausible corrections
@@ -284,7 +329,19 @@ class ScanMatchingSlam:
         )
 
     def _rebuild_target(self) -> None:
-        kfs = self.keyframes[-self.config.submap_keyframes :]
-        pts = _voxel_down(np.concatenate([k.points_map for k in kfs]), self.config.voxel)
-        self._target = pts
-        self._tree = cKDTree(pts)
+        if self.config.submap_keyframes > 0:
+            kfs = self.keyframes[-self.config.submap_keyframes :]
+            self._map_points = _voxel_down(np.concatenate([k.points_map for k in kfs]), self.config.voxel)
+        else:  # add the new keyframe's points only where the map has no point yet
+            new = _voxel_down(self.keyframes[-1].points_map, self.config.voxel)
+            keys = [tuple(k) for k in np.floor(new / self.config.voxel).astype(np.int64)]
+            fresh = [i for i, k in enumerate(keys) if k not in self._voxels]
+            self._voxels.update(keys[i] for i in fresh)
+            self._map_points = np.concatenate([self._map_points, new[fresh]])
+        pose = self.keyframes[-1].pose
+        near = np.hypot(*(self._map_points - pose[:2]).T) <= self.config.submap_radius
+        self._target = self._map_points[near]
+        self._tree = cKDTree(self._target)
+        self._normals = (
+            estimate_normals(self._target, self._tree) if self.config.metric == "point_to_line" else None
+        )

@@ -7,7 +7,9 @@ from scipy.spatial import cKDTree
 from perception.mapping import OccupancyGrid
 from perception.slam import (
     ScanMatchingSlam,
+    SlamConfig,
     SlamError,
+    estimate_normals,
     icp_2d,
     se2_compose,
     se2_inverse,
@@ -68,6 +70,21 @@ def test_icp_recovers_known_rigid_transform():
     assert res.rmse < 0.02
 
 
+def test_point_to_line_icp_recovers_known_transform_from_sparse_samples():
+    rng = np.random.default_rng(2)
+    a, r = raycast((0.3, 0.2, 0.0))
+    ok = np.isfinite(r)
+    dense = np.stack([r[ok] * np.cos(a[ok]) + 0.3, r[ok] * np.sin(a[ok]) + 0.2], axis=1)
+    target = dense[::3]  # sparse map samples
+    tree = cKDTree(target)
+    normals = estimate_normals(target, tree)
+    T_true = se2_matrix((-0.1, 0.15, np.radians(-5.0)))
+    source = (dense - T_true[:2, 2]) @ T_true[:2, :2] + rng.normal(0, 0.005, dense.shape)
+    res = icp_2d(source, tree, target, max_iterations=60, target_normals=normals)
+    np.testing.assert_allclose(res.T[:2, 2], T_true[:2, 2], atol=0.005)
+    assert abs(np.arctan2(res.T[1, 0], res.T[0, 0]) - np.radians(-5.0)) < np.radians(0.2)
+
+
 def _drive(slam, rng, n_steps=120, odom_bias=(0.03, 0.0, 0.02)):
     """Drive a loop with biased odometry; returns (gt poses, slam poses, odom poses in map frame)."""
     gt = np.array([-2.0, -1.0, 0.0])
@@ -90,10 +107,11 @@ def _drive(slam, rng, n_steps=120, odom_bias=(0.03, 0.0, 0.02)):
     return np.array(gts), np.array(ests), np.array(odoms)
 
 
-def test_slam_corrects_biased_odometry_and_builds_map():
+@pytest.mark.parametrize("metric", ["point_to_point", "point_to_line"])
+def test_slam_corrects_biased_odometry_and_builds_map(metric):
     rng = np.random.default_rng(1)
     grid = OccupancyGrid.around((-3, -2, 4, 3))
-    slam = ScanMatchingSlam(grid=grid, initial_pose=(-2.0, -1.0, 0.0))
+    slam = ScanMatchingSlam(SlamConfig(metric=metric), grid=grid, initial_pose=(-2.0, -1.0, 0.0))
     slam.add_odometry(0.0, (-2.0, -1.0, 0.0))
     gts, ests, odoms = _drive(slam, rng)
     err_slam = np.hypot(*(ests[:, :2] - gts[:, :2]).T)
@@ -123,3 +141,5 @@ def test_errors():
     slam.add_odometry(1.0, (0, 0, 0))
     with pytest.raises(SlamError, match="backwards"):
         slam.add_odometry(0.5, (0, 0, 0))
+    with pytest.raises(SlamError, match="metric"):
+        ScanMatchingSlam(SlamConfig(metric="plane"))
