@@ -1,7 +1,8 @@
 """Real-time factor of the simulator (sim seconds per wall second) with sensors switched on one by one.
 
 The robot wanders through the default world (``sim.scripted.Wander``, 10 Hz control) in each configuration: physics
-only; + lidar at 10 Hz; + lidar and the camera at 10 Hz and 30 Hz, at 640 x 480 and 320 x 240 (TinyRenderer).
+only; + lidar at 10 Hz; + lidar and the camera at 10 Hz and 30 Hz, at 640 x 480 and 320 x 240.
+Both renderers are measured: ``sim.raster`` (``raster``, the default) and pybullet's TinyRenderer (``tiny``).
 Reports the wall-clock real-time factor and the one per CPU second of this process (steadier on a shared machine),
 and the mean CPU cost of one camera frame.
 
@@ -23,20 +24,21 @@ from sim.world import World, load_world_spec
 CONFIGS = {
     "physics": (None, False),
     "lidar10": (None, True),
-    "lidar10+cam10@640x480": ((640, 480, 10.0), True),
-    "lidar10+cam30@640x480": ((640, 480, 30.0), True),
-    "lidar10+cam10@320x240": ((320, 240, 10.0), True),
-    "lidar10+cam30@320x240": ((320, 240, 30.0), True),
+    **{
+        f"lidar10+cam{rate:.0f}@{w}x{h}/{renderer}": ((w, h, rate, renderer), True)
+        for renderer in ("tiny", "raster")
+        for w, h in ((640, 480), (320, 240))
+        for rate in (10.0, 30.0)
+    },
 }
 
 
 def measure(world_name: str, duration: float, cam, lidar_on: bool) -> dict:
     spec = load_world_spec(world_name)
-    camera = (
-        CameraConfig(enabled=False)
-        if cam is None
-        else CameraConfig(width=cam[0], height=cam[1], rate_hz=cam[2])
-    )
+    if cam is None:
+        camera = CameraConfig(enabled=False)
+    else:
+        camera = CameraConfig(width=cam[0], height=cam[1], rate_hz=cam[2], renderer=cam[3])
     lidar = LidarConfig(enabled=lidar_on)
     with World(spec, seed=0, camera=camera, lidar=lidar) as world:
         ctl = Wander(WanderConfig(), world.rng)
@@ -68,14 +70,16 @@ def main(argv=None) -> int:
     for r in results.values():
         if r["frames"]:
             r["ms_per_frame_cpu"] = 1000 * (a.duration / r["rtf_cpu"] - base) / r["frames"]
-    print(f"{'configuration':26s} {'RTF wall':>9s} {'RTF cpu':>9s} {'ms/frame (cpu)':>15s}")
+    print(f"{'configuration':32s} {'RTF wall':>9s} {'RTF cpu':>9s} {'ms/frame (cpu)':>15s}")
     for name, r in results.items():
         ms = "" if r["ms_per_frame_cpu"] is None else f"{r['ms_per_frame_cpu']:.1f}"
-        print(f"{name:26s} {r['rtf']:9.2f} {r['rtf_cpu']:9.2f} {ms:>15s}")
-    target = results["lidar10+cam10@640x480"]
-    print(
-        f"target RTF >= 2 with lidar 10 Hz + camera 10 Hz at 640x480: wall {target['rtf']:.2f}, cpu {target['rtf_cpu']:.2f}"
-    )
+        print(f"{name:32s} {r['rtf']:9.2f} {r['rtf_cpu']:9.2f} {ms:>15s}")
+    for renderer in ("tiny", "raster"):
+        t = results[f"lidar10+cam10@640x480/{renderer}"]
+        print(
+            f"target RTF >= 2 with lidar 10 Hz + camera 10 Hz at 640x480, {renderer}: "
+            f"wall {t['rtf']:.2f}, cpu {t['rtf_cpu']:.2f}"
+        )
     print(
         json.dumps(
             {

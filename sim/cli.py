@@ -31,9 +31,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--camera-rate", type=float, default=None, help="Hz (default: the profile's)")
     p.add_argument(
         "--renderer",
-        default="tiny",
-        choices=["tiny", "raster"],
-        help="pybullet's TinyRenderer or sim.raster (faster)",
+        default="raster",
+        choices=["raster", "tiny"],
+        help="sim.raster (default, ~10x faster) or pybullet's TinyRenderer",
     )
     p.add_argument("--frames-every", type=float, default=2.0, help="write a camera frame every S sim seconds")
     p.add_argument("--gui", action="store_true", help="open pybullet's window")

@@ -81,9 +81,9 @@ class CameraConfig:
     near: float = 0.02  # m, clipping planes
     far: float = 20.0
     enabled: bool = True  # False: no frames at all (physics-only runs)
-    renderer: str = (
-        "tiny"  # "tiny": pybullet's TinyRenderer; "raster": sim.raster (static world only, ~10x faster)
-    )
+    # "raster": sim.raster, the static world through the exact pinhole, ~10x faster (benchmarks/sim_rtf.py);
+    # "tiny": pybullet's TinyRenderer, every pybullet body (the robot included)
+    renderer: str = "raster"
     supersample: int = (
         1  # render s x s samples per pixel and average them (anti-aliasing, like a real sensor)
     )
