@@ -33,6 +33,9 @@ class RandomWorldConfig:
     free_in_front: float = 0.5  # m, free space in front of the marker face
 
 
+_ROOM_NAMES = ("living", "kitchen", "bedroom", "study", "bathroom")  # largest first
+
+
 class Solvability(NamedTuple):
     ok: bool
     problems: tuple[str, ...]
@@ -102,7 +105,9 @@ def _floor_plan(rng, cfg: RandomWorldConfig, W: float, H: float):
                 break
         else:
             break
-    rooms = [Room(f"room{k}", r) for k, r in enumerate(leaves)]
+    by_area = sorted(range(len(leaves)), key=lambda i: -_area(leaves[i]))
+    names = {i: _ROOM_NAMES[k] if k < len(_ROOM_NAMES) else f"room{k}" for k, i in enumerate(by_area)}
+    rooms = [Room(names[i], r) for i, r in enumerate(leaves)]
     return walls, rooms
 
 
