@@ -10,6 +10,7 @@ time (both seconds from the start of the run, as nanoseconds).
 
 from __future__ import annotations
 
+import array
 import math
 from collections import Counter
 from collections.abc import Callable, Iterable
@@ -165,6 +166,13 @@ class Frames:
 
 
 # ------------------------------------------------------------------------------------------------ contents
+def _typed_array(typecode: str, values: np.ndarray) -> array.array:
+    """A numeric array as ``array.array`` (both the CDR encoder and rclpy take it without a per-element check)."""
+    out = array.array(typecode)
+    out.frombytes(np.ascontiguousarray(values).reshape(-1).tobytes())
+    return out
+
+
 def stamp(t: float) -> dict:
     """builtin_interfaces/Time of ``t`` seconds."""
     ns = int(round(float(t) * 1e9))
@@ -270,7 +278,7 @@ def scan_msg(scan, frame_id: str, scan_time: float = 0.0) -> dict:
         "scan_time": float(scan_time),
         "range_min": float(scan.range_min),
         "range_max": float(scan.range_max),
-        "ranges": np.asarray(scan.ranges, dtype=np.float32).tolist(),
+        "ranges": _typed_array("f", np.asarray(scan.ranges, dtype=np.float32)),
         "intensities": [],
     }
 
@@ -316,7 +324,7 @@ def map_msg(grid, t: float, frame_id: str) -> dict:
             "height": int(rows),
             "origin": pose(se2_transform(float(x0), float(y0), 0.0)),
         },
-        "data": data.reshape(-1).tolist(),
+        "data": _typed_array("b", data),
     }
 
 

@@ -27,8 +27,15 @@ def _parser() -> argparse.ArgumentParser:
     )
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--camera-profile", default="sim", choices=["sim", "real-robot"])
-    s.add_argument("--camera-size", type=_size, default=(320, 240), help="WIDTHxHEIGHT (default 320x240)")
-    s.add_argument("--camera-rate", type=float, default=None, help="Hz (default: the profile's)")
+    s.add_argument(
+        "--camera-size",
+        type=_size,
+        default=None,
+        help="WIDTHxHEIGHT (default: 320x240 for sim, else the profile's)",
+    )
+    s.add_argument(
+        "--camera-rate", type=float, default=None, help="Hz (default: 10 for sim, else the profile's)"
+    )
     s.add_argument(
         "--rate",
         type=float,
