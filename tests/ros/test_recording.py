@@ -24,6 +24,7 @@ from perception.recording import (  # noqa: E402
     message_types,
     schema_text,
 )
+from perception.ros.definitions import DefinitionError  # noqa: E402
 from perception.ros.sim_node import SimBridgeConfig, SimSession  # noqa: E402
 
 
@@ -224,7 +225,7 @@ def test_schemas_parse_and_match_the_installed_definitions():
 
 
 def test_bad_inputs(tmp_path):
-    with pytest.raises(RecordingError, match="no message definition"):
+    with pytest.raises(DefinitionError, match="no message definition"):
         schema_text("nope_msgs/msg/Nothing")
     with pytest.raises(RecordingError, match="uint8"):
         image_msg(np.zeros((4, 4, 3), dtype=np.float32), 0.0, "cam")
