@@ -46,40 +46,43 @@ def random_world_spec(seed: int = 0, cfg: RandomWorldConfig | None = None) -> Wo
     """A random apartment-like world; the same seed gives the same world, and it is always solvable."""
     cfg = cfg or RandomWorldConfig()
     rng = np.random.default_rng(seed)
-    W = round(float(rng.uniform(*cfg.size_range)), 1)
-    H = round(float(rng.uniform(*cfg.size_range)), 1)
-    walls, rooms = _floor_plan(rng, cfg, W, H)
-    graph = _room_graph(rooms, walls)
-    start_room = int(rng.integers(len(rooms)))
-    far = _farthest(graph, start_room)
-    rs = rooms[start_room].rect
-    start = (
-        round(float(rng.uniform(rs[0] + 0.6, rs[2] - 0.6)), 2),
-        round(float(rng.uniform(rs[1] + 0.6, rs[3] - 0.6)), 2),
-        math.radians(round(float(rng.uniform(-180.0, 180.0)))),  # whole degrees: the YAML form is exact
-    )
-    for _ in range(50):
-        box = _marker_box(rng, cfg, rooms[far].rect, walls)
-        if box is not None:
-            break
-    else:  # pragma: no cover - a room of >= 2.2 m always has a free wall stretch
-        raise RuntimeError(f"random_world_spec(seed={seed}): could not place the marker box")
-    for attempt in range(30):
-        n_obs = 0 if attempt == 29 else None
-        obstacles = _obstacles(rng, cfg, rooms, walls, start, box, n_obs)
-        spec = WorldSpec(
-            name=f"random-{seed}",
-            walls=tuple(walls),
-            obstacles=tuple(obstacles),
-            marker_boxes=(box,),
-            rooms=tuple(rooms),
-            robot_start=start,
-            source=f"random_world_spec(seed={seed})",
+    problems: tuple[str, ...] = ()
+    for _layout in range(20):
+        W = round(float(rng.uniform(*cfg.size_range)), 1)
+        H = round(float(rng.uniform(*cfg.size_range)), 1)
+        walls, rooms = _floor_plan(rng, cfg, W, H)
+        start_room = int(rng.integers(len(rooms)))
+        far = _farthest(_room_graph(rooms, walls), start_room)
+        rs = rooms[start_room].rect
+        start = (
+            round(float(rng.uniform(rs[0] + 0.6, rs[2] - 0.6)), 2),
+            round(float(rng.uniform(rs[1] + 0.6, rs[3] - 0.6)), 2),
+            math.radians(round(float(rng.uniform(-180.0, 180.0)))),  # whole degrees: the YAML form is exact
         )
-        if check_solvable(spec, cfg.robot_radius, cfg.free_in_front).ok:
-            return spec
-    report = check_solvable(spec, cfg.robot_radius, cfg.free_in_front)
-    raise RuntimeError(f"random_world_spec(seed={seed}) is not solvable: {'; '.join(report.problems)}")
+        box = None
+        for _ in range(50):
+            box = _marker_box(rng, cfg, rooms[far].rect, walls)
+            if box is not None:
+                break
+        if box is None:
+            problems = ("no wall of the marker room is free for the marker box",)
+            continue
+        for attempt in range(30):
+            obstacles = _obstacles(rng, cfg, rooms, walls, start, box, 0 if attempt == 29 else None)
+            spec = WorldSpec(
+                name=f"random-{seed}",
+                walls=tuple(walls),
+                obstacles=tuple(obstacles),
+                marker_boxes=(box,),
+                rooms=tuple(rooms),
+                robot_start=start,
+                source=f"random_world_spec(seed={seed})",
+            )
+            report = check_solvable(spec, cfg.robot_radius, cfg.free_in_front)
+            if report.ok:
+                return spec
+            problems = report.problems
+    raise RuntimeError(f"random_world_spec(seed={seed}): no solvable layout found: {'; '.join(problems)}")
 
 
 def _floor_plan(rng, cfg: RandomWorldConfig, W: float, H: float):
@@ -133,10 +136,9 @@ def _try_split(rng, cfg: RandomWorldConfig, r, doors):
     lo, hi = (x0, x1) if ax == "x" else (y0, y1)
     for _ in range(20):
         c = round(float(rng.uniform(lo + cfg.min_room, hi - cfg.min_room)), 2)
-        # the new wall is perpendicular to ``ax``; its ends touch the walls along the other axis
-        other = "y" if ax == "x" else "x"
+        # the new wall crosses ``ax`` at c; its two ends touch walls that run along ``ax``
         ends = (y0, y1) if ax == "x" else (x0, x1)
-        if any(_blocked(c, other, e, doors, cfg.door_margin) for e in ends):
+        if any(_blocked(c, ax, e, doors, cfg.door_margin) for e in ends):
             continue
         length = ends[1] - ends[0]
         dw = round(float(rng.uniform(*cfg.door_width_range)), 2)

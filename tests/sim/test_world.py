@@ -12,7 +12,7 @@ from sim import camera as cam
 from sim.markers import aruco_dictionary
 from sim.sensors import CameraConfig, CameraImage, LidarConfig
 from sim.world import World, WorldFileError, load_world_spec, random_world_spec, spec_from_dict, spec_to_dict
-from sim.world_random import check_solvable
+from sim.world_random import check_solvable, occupancy
 from sim.world_spec import MarkerBox, MarkerSpec, Wall, WorldSpec
 
 QUIET_LIDAR = LidarConfig(beams=8, rate_hz=0.01)
@@ -178,13 +178,21 @@ def test_unreadable_world_files(tmp_path):
 
 # ---------------------------------------------------------------------------------------------------- random
 def test_random_worlds_are_seeded_and_solvable():
-    specs = [random_world_spec(seed) for seed in range(12)]
+    specs = [random_world_spec(seed) for seed in range(40)]
     assert random_world_spec(5) == specs[5]
     assert len({spec_to_dict(s)["walls"].__repr__() for s in specs}) == len(specs)
     for s in specs:
         assert check_solvable(s).ok, s.name
         assert len(s.rooms) >= 3
         assert all(d.width >= 0.8 for w in s.walls for d in w.doors)
+        # no later wall ends inside a doorway: the whole opening is free
+        solid, (x0, y0) = occupancy(s, 0.0, 0.05)
+        for w in s.walls:
+            u = (np.asarray(w.end) - w.start) / w.length
+            for d in w.doors:
+                for along in np.linspace(d.at - d.width / 2 + 0.1, d.at + d.width / 2 - 0.1, 7):
+                    x, y = np.asarray(w.start) + u * along
+                    assert not solid[int((y - y0) / 0.05), int((x - x0) / 0.05)], (s.name, x, y)
         [box] = s.marker_boxes
         [m] = box.markers
         assert m.dictionary in ("DICT_ARUCO_ORIGINAL", "DICT_4X4_50")
