@@ -58,7 +58,14 @@ PHYSICS_HZ = 240  # pybullet's default time step
 
 
 class World:
-    """A running simulation. Use :meth:`step` to advance it and :meth:`close` (or ``with``) to end it."""
+    """A running simulation. Use :meth:`step` to advance it and :meth:`close` (or ``with``) to end it.
+
+    ``seed`` seeds the one generator of all sensor noise; ``camera`` (a :class:`CameraConfig`) overrides the named
+    ``camera_profile`` (``sim``: 30 Hz, no latency; ``real-robot``: 1.7 Hz, 0.3-0.6 s latency, 5 % dropout);
+    ``lidar``, ``odometry`` and ``robot`` override their defaults. ``gui=True`` opens pybullet's window.
+    Attributes: ``time``, ``robot`` (``cmd_vel``), ``camera`` (``K``, ``T_base_cam``, ``render``), ``lidar``,
+    ``markers`` (ground truth), ``bounds``, ``start_pose``, ``spec``, ``client`` (the pybullet client id).
+    """
 
     def __init__(
         self,
