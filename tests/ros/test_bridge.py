@@ -227,3 +227,51 @@ def test_cmd_vel_moves_the_robot(static):
     dx = odom.pose.pose.position.x - x0
     assert 0.3 < dx < 0.8, dx  # ~0.3 m/s for 1.5 s + the timeout, less the ramps
     assert abs(odom.twist.twist.linear.x) < 0.05  # commands time out: the robot stopped
+
+
+def test_mission_in_the_node_publishes_the_tree_and_records(world_file, tmp_path):
+    """``--mission``: the tree drives to the marker; its state is on /mission/tree; ``--record`` writes MCAP."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from perception.ros.msgs import message_class
+
+    domain_id = 10 + (os.getpid() + 45) % 90  # not the first fixture's domain
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    w, h = CAMERA_SIZE
+    mcap = tmp_path / "mission.mcap"
+    cmd = [sys.executable, "-m", "perception.ros.cli", "sim", "--world", str(world_file), "--mission"]
+    cmd += ["--camera-size", f"{w}x{h}", "--rate", "2", "--max-sim-time", "60", "--record", str(mcap)]
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain_id)
+    node = rclpy.create_node("mission_probe", context=ctx)
+    trees = []
+    node.create_subscription(
+        message_class("std_msgs/msg/String"), "/mission/tree", lambda m: trees.append(m.data), 50
+    )
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        deadline = time.monotonic() + 90.0
+        while proc.poll() is None and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        for _ in range(20):  # the last messages in flight
+            executor.spin_once(timeout_sec=0.01)
+        out = proc.communicate(timeout=30)[0] if proc.poll() is not None else ""
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        executor.shutdown()
+        node.destroy_node()
+        ctx.try_shutdown()
+    assert proc.returncode == 0, out
+    assert "arrived at the standoff" in out, out
+    assert trees and "Detect_ArUco" in trees[-1] and "Approach_Marker" in trees[-1]
+    from mcap.reader import make_reader
+
+    with open(mcap, "rb") as f:
+        summary = make_reader(f).get_summary()
+    topics = {c.topic for c in summary.channels.values()}
+    assert {"/mission/tree", "/camera/image_raw", "/aruco/poses", "/map", "/clock"} <= topics
