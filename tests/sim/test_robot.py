@@ -90,3 +90,22 @@ def test_odometry_noise_and_calibration_error_make_it_drift():
     # the assumed radius is 3 % too large: the odometry overestimates the distance
     assert odo[-1].x - x == pytest.approx(0.03 * x, abs=0.01)
     assert odo[-1].x - x > 0.01
+
+
+def test_bumping_into_a_wall_stops_the_robot_upright():
+    from sim.world_spec import Wall
+
+    spec = WorldSpec(name="wall", walls=(Wall((1.5, -2.0), (1.5, 2.0)),), robot_start=(0.0, 0.0, 0.0))
+    with World(spec, **QUIET) as world:
+        world.robot.cmd_vel(0.7, 0.0)
+        world.step(4.0)  # would be 2.5 m without the wall
+        x, _, _ = world.ground_truth_pose()
+        up = world.robot.T_world_base()[:3, 2]
+        world.robot.cmd_vel(0.0, 0.0)
+        world.step(2.0)  # the rate limiter winds down from 0.7 m/s while the wall holds the robot
+        world.robot.cmd_vel(-0.3, 0.0)
+        world.step(2.0)
+        x_back = world.ground_truth_pose()[0]
+    assert x == pytest.approx(1.45 - 0.178, abs=0.01)  # body against the wall face
+    assert up[2] > math.cos(math.radians(3))
+    assert x - x_back == pytest.approx(0.3 * 2.0 - 0.3**2 / (2 * 0.5), abs=0.02)  # backs away again
