@@ -36,7 +36,7 @@ def parse_args(argv=None) -> argparse.Namespace:
         help="sim.raster (default, ~10x faster) or pybullet's TinyRenderer",
     )
     p.add_argument("--frames-every", type=float, default=2.0, help="write a camera frame every S sim seconds")
-    p.add_argument("--gui", action="store_true", help="open pybullet's window")
+    p.add_argument("--gui", action="store_true", help="open pybullet's window (and run in real time)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     a = p.parse_args(argv)
     if a.duration <= 0:
@@ -76,7 +76,7 @@ def main(argv=None) -> int:
         bar.update(round(t, 1) - bar.n)
 
     with World(spec, seed=a.seed, camera=cam, gui=a.gui) as world:
-        summary = run_scripted(world, Path(a.out), a.duration, a.frames_every, progress)
+        summary = run_scripted(world, Path(a.out), a.duration, a.frames_every, progress, realtime=a.gui)
     bar.close()
     print(
         f"{summary['world']}: {summary['sim_time_s']:.1f} sim s in {summary['wall_time_s']:.1f} s "

@@ -66,8 +66,11 @@ def run_scripted(
     frames_every: float = 2.0,
     progress: Callable[[float], None] | None = None,
     cfg: WanderConfig | None = None,
+    realtime: bool = False,
 ) -> dict:
-    """Drive ``world`` for ``duration`` sim seconds; write frames, figures and ``summary.json`` to ``out_dir``."""
+    """Drive ``world`` for ``duration`` sim seconds; write frames, figures and ``summary.json`` to ``out_dir``.
+
+    ``realtime`` paces the run to the wall clock (for ``gui=True``); ``progress(t)`` is called after each step."""
     import cv2
     import yaml
 
@@ -105,6 +108,8 @@ def run_scripted(
                     frames_written.append(name)
                     next_frame = r.stamp + frames_every
         truth.append(world.ground_truth_pose())
+        if realtime:  # watching in the window: no faster than real time
+            time.sleep(max(0.0, world.time - (time.perf_counter() - wall0)))
         if progress is not None:
             progress(world.time)
     wall = time.perf_counter() - wall0
