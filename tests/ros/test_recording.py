@@ -242,3 +242,67 @@ def test_bad_inputs(tmp_path):
         rec.write_clock(1.0)
     msgs, _, times = _read(tmp_path / "a.mcap")
     assert times["/clock"] == [500_000_000] and msgs["/clock"][0].clock.nanosec == 500_000_000
+
+
+def test_the_mission_loop_hooks(world_file, tmp_path):
+    """The hooks eventbot-mission --record uses: readings from each world step, the detector factory wrapped,
+    RunRecorder.tick after each tree tick."""
+    import dataclasses
+
+    import py_trees
+
+    from behaviors.mission import SimRobot
+    from behaviors.nodes import init_blackboard
+    from behaviors.tree import TreeConfig, build_tree
+    from perception.aruco import ArucoConfig, ArucoDetector
+    from perception.camera import CameraModel
+    from perception.mapping import OccupancyGrid
+    from perception.recording import recording_detector_factory
+    from perception.slam import ScanMatchingSlam
+    from sim.sensors import camera_profile
+    from sim.world import World, load_world_spec
+
+    class RecordingRobot(SimRobot):
+        def step(self, dt: float) -> None:
+            readings = self.world.step(dt)
+            self._batch.extend(readings)
+            rec.write_readings(readings)
+
+    cam = dataclasses.replace(
+        camera_profile("sim"), width=CAMERA_SIZE[0], height=CAMERA_SIZE[1], rate_hz=10.0
+    )
+    world = World(load_world_spec(world_file), camera=cam)
+    path = tmp_path / "mission.mcap"
+    try:
+        with RunRecorder(path) as rec:
+            rec.write_static_tf(cam.T_base_cam, world.lidar_config.T_base_lidar)
+            robot = RecordingRobot(world)
+            slam = ScanMatchingSlam(grid=OccupancyGrid.around(world.bounds), initial_pose=None)
+            init_blackboard()
+            root = build_tree(TreeConfig(target_id=3, max_sim_time=30.0))
+            tree = py_trees.trees.BehaviourTree(root)
+            cfg = ArucoConfig(dictionary="DICT_4X4_50", marker_size=0.2)
+            factory = recording_detector_factory(
+                lambda img: ArucoDetector(cfg, CameraModel(img.K, img.dist, *CAMERA_SIZE)), rec
+            )
+            tree.setup(robot=robot, slam=slam, detector_factory=factory)
+            for _ in range(15):  # 1.5 s of sim time
+                tree.tick()
+                rec.tick(
+                    robot.now(),
+                    lambda: py_trees.display.unicode_tree(root, show_status=True),
+                    slam.grid,
+                    slam.T_map_odom,
+                )
+                robot.step(0.1)
+    finally:
+        world.close()
+    msgs, _, _ = _read(path)
+    n = {k: len(v) for k, v in msgs.items()}
+    assert n["/clock"] == 15 and n["/mission/tree"] == 3 and n["/map"] == 2
+    assert 14 <= n["/camera/image_raw"] <= 16
+    assert (
+        n["/camera/image_raw"] - 2 <= n["/aruco/poses"] < n["/camera/image_raw"]
+    )  # the last ones not polled
+    assert sum(len(m.poses) for m in msgs["/aruco/poses"]) >= 10
+    assert n["/tf_static"] == 1 and n["/odom"] >= 70
