@@ -21,7 +21,7 @@ import py_trees
 
 from behaviors.interface import RobotInterface, SensorBatch
 from behaviors.nodes import init_blackboard
-from behaviors.tree import TreeConfig, active_branch, build_tree, find
+from behaviors.tree import TreeConfig, active_branch, active_leaf, build_tree, find
 from perception.mapping import GridConfig, OccupancyGrid
 from perception.slam import ScanMatchingSlam, SlamConfig
 
@@ -253,6 +253,7 @@ def _record(rec: _Recorder, t, root, slam, world, robot, bb) -> None:
             "pose": np.round(est, 4).tolist(),
             "gt": np.round(gt, 4).tolist(),
             "cmd": [round(c, 4) for c in robot.cmd],
+            "msg": leaf.feedback_message if (leaf := active_leaf(root)) is not None else "",
         }
     )
 

@@ -18,6 +18,7 @@ from behaviors.planning import (
     PathFollower,
     PlannerConfig,
     cost_grid,
+    navigable_mask,
     obstacle_ahead,
     plan_path,
     wrap,
@@ -189,9 +190,7 @@ class ExploreFrontiers(_Node):
     def _choose(self, pose) -> bool:
         grid = self.bb.grid
         cost = cost_grid(grid, self.planner)
-        navigable = (
-            grid.free() & np.isfinite(cost) & (grid.obstacle_distance() > self.planner.inflation_radius)
-        )
+        navigable = navigable_mask(grid, self.planner)
         fr = find_frontiers(
             grid.free(),
             grid.unknown(),
@@ -303,9 +302,7 @@ class InspectSurfaces(_Node):
     def _choose(self, pose) -> bool:
         grid, cov = self.bb.grid, self.bb.coverage
         cost = cost_grid(grid, self.planner)
-        navigable = (
-            grid.free() & np.isfinite(cost) & (grid.obstacle_distance() > self.planner.inflation_radius)
-        )
+        navigable = navigable_mask(grid, self.planner)
         targets = inspection_targets(
             grid.occupied(),
             grid.free(),

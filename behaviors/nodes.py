@@ -307,6 +307,7 @@ class CameraCoverageUpdate(_Node):
         self.config = config or CoverageConfig()
         self.coverage = None
         self.slam = None
+        self._last_stamp = -1.0
 
     def setup(self, **kwargs) -> None:
         super().setup(**kwargs)
@@ -329,6 +330,8 @@ class CameraCoverageUpdate(_Node):
             self.coverage.mark(
                 occ, free, (rc[1], rc[0]), float(np.arctan2(z[1], z[0])), hfov, grid.resolution
             )
+            self._last_stamp = max(self._last_stamp, float(img.stamp))
+        self.bb.last_image_stamp = self._last_stamp
         self.feedback_message = f"{int(self.coverage.viewed.sum())} surface cells seen"
         return Status.RUNNING
 

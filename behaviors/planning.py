@@ -35,6 +35,9 @@ class PlannerConfig:
     unknown_cost: float = 6.0  # per-cell cost of unknown space (allowed, discouraged)
     escape_radius: float = 0.3  # m, around the start lethal cells are passable (the robot may sit inside)
     goal_snap: float = 0.5  # m, a goal in a lethal cell moves to the nearest passable cell within this
+    # m beyond the robot radius: cells at least this clear count as navigable for frontier / viewpoint searches
+    # (the full inflation radius would close 0.9 m doorways once the wall cells are a little noisy)
+    navigable_margin: float = 0.04
 
 
 class PlannedPath(NamedTuple):
@@ -52,6 +55,12 @@ def cost_grid(grid: OccupancyGrid, config: PlannerConfig | None = None) -> np.nd
     cost += cfg.inflation_cost * np.exp(-np.maximum(d - cfg.robot_radius, 0.0) / cfg.cost_decay)
     cost[d <= cfg.robot_radius] = np.inf
     return cost
+
+
+def navigable_mask(grid: OccupancyGrid, config: PlannerConfig | None = None) -> np.ndarray:
+    """Known free cells farther than robot radius + margin from every obstacle."""
+    cfg = config or PlannerConfig()
+    return grid.free() & (grid.obstacle_distance() > cfg.robot_radius + cfg.navigable_margin)
 
 
 @numba.njit(cache=True)

@@ -127,3 +127,17 @@ def active_branch(root: py_trees.behaviour.Behaviour) -> str:
         running = [c for c in getattr(node, "children", []) if c.status == py_trees.common.Status.RUNNING]
         node = running[0] if running else None
     return " > ".join(names)
+
+
+def active_leaf(root: py_trees.behaviour.Behaviour) -> py_trees.behaviour.Behaviour | None:
+    """The deepest running behaviour under Task (None when the task is not running)."""
+    try:
+        node = find(root, "Task")
+    except KeyError:
+        return None
+    leaf = None
+    while node is not None and node.status == py_trees.common.Status.RUNNING:
+        leaf = node
+        running = [c for c in getattr(node, "children", []) if c.status == py_trees.common.Status.RUNNING]
+        node = running[0] if running else None
+    return leaf
