@@ -29,9 +29,13 @@ def variants() -> dict[str, TrackerConfig]:
     return {
         "paper": p,
         "+translation ICP": replace(p, backend="numpy", icp=replace(p.icp, transform="translation")),
-        "+sub-pixel corners/edges": replace(p, detection=replace(p.detection, subpixel_corners=True, subpixel_edges=True)),
+        "+sub-pixel corners/edges": replace(
+            p, detection=replace(p.detection, subpixel_corners=True, subpixel_edges=True)
+        ),
         "+patches clipped at edge": replace(p, tracking=replace(p.tracking, edge_distance=2.0)),
-        "+3 starved frames, 4 px step": replace(p, tracking=replace(p.tracking, max_starved_frames=3, max_step=4.0)),
+        "+3 starved frames, 4 px step": replace(
+            p, tracking=replace(p.tracking, max_starved_frames=3, max_step=4.0)
+        ),
         "+keep survivors, next frame": replace(p, reinit=replace(p.reinit, keep_tracks=True, frame="next")),
         "default": preset("default"),
     }
@@ -62,7 +66,10 @@ def main() -> int:
             "events_per_s": res.stats["events_per_second_wall"],
         }
         r = rows[name]
-        print(f"{name:>32} {r['te_5']:8.3f} {r['age_5']:6.3f} {r['tracks']:6d} {r['events_per_s']:9.0f}", flush=True)
+        print(
+            f"{name:>32} {r['te_5']:8.3f} {r['age_5']:6.3f} {r['tracks']:6d} {r['events_per_s']:9.0f}",
+            flush=True,
+        )
     print(json.dumps({"sequence": str(seq), "rows": rows}))
     return 0
 
