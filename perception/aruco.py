@@ -373,22 +373,27 @@ class ArucoDetector:
     # ------------------------------------------------------------------------------------------------ pose
 
     def _solutions(self, corners: np.ndarray) -> list[PoseSolution]:
+        """Both IPPE solutions, lowest reprojection error first. IPPE_SQUARE returns NaN for an exactly
+        fronto-parallel square (then the two coincide): SQPNP's single solution stands in."""
         cam = self.camera
-        n, rvecs, tvecs, errs = cv2.solvePnPGeneric(
-            self._object_points,
-            np.ascontiguousarray(corners.reshape(4, 1, 2)),
-            cam.K,
-            cam.dist,
-            flags=cv2.SOLVEPNP_IPPE_SQUARE,
-        )
+        img = np.ascontiguousarray(corners.reshape(4, 1, 2))
         sols = []
-        for i in range(int(n)):
-            rvec = np.asarray(rvecs[i], dtype=np.float64).reshape(3)
-            tvec = np.asarray(tvecs[i], dtype=np.float64).reshape(3)
-            T = np.eye(4)
-            T[:3, :3] = cv2.Rodrigues(rvec)[0]
-            T[:3, 3] = tvec
-            sols.append(PoseSolution(rvec, tvec, T, float(np.asarray(errs).reshape(-1)[i])))
+        for flags in (cv2.SOLVEPNP_IPPE_SQUARE, cv2.SOLVEPNP_SQPNP):
+            n, rvecs, tvecs, errs = cv2.solvePnPGeneric(
+                self._object_points, img, cam.K, cam.dist, flags=flags
+            )
+            errs = np.asarray(errs, dtype=np.float64).reshape(-1)
+            for i in range(int(n)):
+                rvec = np.asarray(rvecs[i], dtype=np.float64).reshape(3)
+                tvec = np.asarray(tvecs[i], dtype=np.float64).reshape(3)
+                if not (np.all(np.isfinite(rvec)) and np.all(np.isfinite(tvec)) and np.isfinite(errs[i])):
+                    continue
+                T = np.eye(4)
+                T[:3, :3] = cv2.Rodrigues(rvec)[0]
+                T[:3, 3] = tvec
+                sols.append(PoseSolution(rvec, tvec, T, float(errs[i])))
+            if sols:
+                break
         return sorted(sols, key=lambda s: s.reprojection_error)
 
     def _with_pose(self, det: MarkerDetection) -> MarkerDetection:

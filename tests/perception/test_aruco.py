@@ -301,3 +301,17 @@ def test_pose_in_the_simulator(supersample):
             assert [d.id for d in dets] == [5]
             assert np.linalg.norm(dets[0].tvec - T[:3, 3]) <= 0.01 * dist
             assert rotation_angle_deg(dets[0].T_cam_marker[:3, :3], T[:3, :3]) <= 2.0
+
+
+def test_exactly_square_on_marker_has_a_finite_pose():
+    """IPPE_SQUARE returns NaN for a perfect fronto-parallel square at the principal point; the pose stays finite."""
+    k = np.array([[415.69219382, 0.0, 319.5], [0.0, 415.69219382, 239.5], [0.0, 0.0, 1.0]])
+    det = ArucoDetector(ArucoConfig(marker_size=SIZE), CameraModel(k, width=W, height=H))
+    s = 0.075 * k[0, 0] / 2.7
+    corners = np.array([[-s, -s], [s, -s], [s, s], [-s, s]]) + [319.5, 239.5]
+    d = det.from_corners(1, corners, t=0.0)
+    assert np.all(np.isfinite(d.T_cam_marker))
+    np.testing.assert_allclose(d.tvec, [0.0, 0.0, 2.7], atol=1e-6)
+    assert rotation_angle_deg(d.T_cam_marker[:3, :3], FACING) < 1e-3
+    # the next frame's choice still works against a finite memory
+    assert det.from_corners(1, corners + 0.01, t=0.1).choice in ("error", "error-ambiguous")
