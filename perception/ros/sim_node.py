@@ -383,15 +383,16 @@ def run_sim_node(
     from perception.ros.msgs import ros_environment, twist_to_cmd
 
     say = say or (lambda s: None)
+    recorder = McapRecorder(record) if record else None
     ros_environment()
     rclpy.init(args=args)
+    # the node is the clock: its own stamps are sim time by construction, not from a /clock subscription
     node = rclpy.create_node(node_name, parameter_overrides=[Parameter("use_sim_time", value=False)])
     sinks: list[MessageSink] = [RosSink(node)]
-    recorder = McapRecorder(record) if record else None
     if recorder is not None:
         sinks.append(recorder)
     session = None
-    reason = "stopped"
+    reason = "interrupted"
     try:
         session = SimSession(cfg, sinks, say=say)
 
@@ -417,7 +418,7 @@ def run_sim_node(
                 if received[0] == before:
                     break
             session.step()
-        reason = session.reason or reason
+        reason = session.reason if session.done else "interrupted"  # rclpy's signal handler ended the context
     except (KeyboardInterrupt, ExternalShutdownException):  # Ctrl-C / SIGTERM
         reason = "interrupted"
     finally:
