@@ -27,11 +27,9 @@ def parse_args(argv=None) -> argparse.Namespace:
         "--camera-size",
         type=_size,
         default=None,
-        help="WIDTHxHEIGHT (default: 320x240 for sim, else the profile's)",
+        help="WIDTHxHEIGHT (default: the profile's, 640x480)",
     )
-    p.add_argument(
-        "--camera-rate", type=float, default=None, help="Hz (default: 10 for sim, else the profile's)"
-    )
+    p.add_argument("--camera-rate", type=float, default=None, help="Hz (default: the profile's, 30 or 1.7)")
     p.add_argument(
         "--dict",
         dest="dictionary",

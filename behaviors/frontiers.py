@@ -143,8 +143,8 @@ def find_frontiers(
 # --- camera coverage: which surfaces has the camera looked at? ------------------------------------------------
 @dataclass(frozen=True)
 class CoverageConfig:
-    # m: a surface farther than this from the camera is not "seen" (at 320x240 a 0.16 m marker is ~13 px there)
-    max_range: float = 2.5
+    # m: a surface farther than this from the camera is not "seen" (at 640x480 a 0.15 m marker is ~21 px there)
+    max_range: float = 3.0
     max_incidence: float = np.radians(65.0)  # rad, grazing views do not count
     rays: int = 120  # rays across the horizontal field of view
     min_cluster: float = 0.2  # m of unseen surface worth a visit

@@ -35,8 +35,7 @@ class MissionConfig:
     world: str = "default"  # "default", a world YAML file, or "random" (seeded by ``seed``)
     seed: int = 0
     camera_profile: str = "sim"  # sim (30 Hz, no latency) | real-robot (1.7 Hz, latency), the paper §4.7
-    # Rendering costs ~30 ms per 320x240 and ~110 ms per 640x480 frame on a shared core: the sim profile renders
-    # 320x240 at 10 Hz by default so that the mission runs faster than real time; None keeps the profile's value.
+    # camera overrides (None: the profile's 640x480 at 30 Hz / 1.7 Hz); the mission renders at the camera rate
     camera_size: tuple[int, int] | None = None
     camera_rate: float | None = None
     dictionary: str | None = None  # target marker; None: the world's first marker
@@ -50,9 +49,6 @@ class MissionConfig:
     tree: TreeConfig = field(default_factory=TreeConfig)
     grid: GridConfig = field(default_factory=GridConfig)
     slam: SlamConfig = field(default_factory=SlamConfig)
-
-
-SIM_PROFILE_CAMERA = ((320, 240), 10.0)  # see MissionConfig.camera_size
 
 
 class SimRobot(RobotInterface):
@@ -83,9 +79,6 @@ def _camera_config(cfg: MissionConfig):
 
     cam = camera_profile(cfg.camera_profile)
     size, rate = cfg.camera_size, cfg.camera_rate
-    if cfg.camera_profile == "sim":
-        size = size or SIM_PROFILE_CAMERA[0]
-        rate = rate or SIM_PROFILE_CAMERA[1]
     if size is not None:
         cam = dataclasses.replace(cam, width=int(size[0]), height=int(size[1]))
     if rate is not None:
