@@ -16,7 +16,7 @@ import numpy as np
 from tracker.binning import Binner, EventFrame
 from tracker.config import TrackerConfig
 from tracker.detection import detect_features
-from tracker.registration import Feature, apply, get_backend
+from tracker.registration import Feature, FeatureBank, get_bank_backend
 
 
 class FrameLike(Protocol):
@@ -114,10 +114,9 @@ class Tracker:
         self.sensor_size = sensor_size
         self.frames = frames
         self.binner = Binner(config.binning, sensor_size)
-        self.register = get_backend(config.backend)
-        self.features: list[Feature] = []
+        self.register = get_bank_backend(config.backend)
+        self.bank = FeatureBank()  # the live features, as arrays
         self.stats = TrackerStats()
-        self._starved: dict[int, int] = {}
         self._next_id = 0
         self._n_init = 0
         self._trigger_t: float | None = None  # time the next (re)initialisation is for
@@ -145,17 +144,22 @@ class Tracker:
         return [r for f in self.binner.flush() if (r := self._process(f)) is not None]
 
     @property
+    def features(self) -> list[Feature]:
+        """The live features (corner and current model points)."""
+        return self.bank.features()
+
+    @property
     def tracks(self) -> np.ndarray:
         """All track rows so far: N x 4 (id, t, x, y)."""
         return np.concatenate(self._rows) if self._rows else np.zeros((0, 4))
 
     # ----------------------------------------------------------------------------------------------- internals
-    def _emit(self, t: float, features: list[Feature]) -> None:
-        if features:
-            rows = np.empty((len(features), 4))
-            rows[:, 0] = [f.id for f in features]
+    def _emit(self, t: float, ids: np.ndarray, centers: np.ndarray) -> None:
+        if len(ids):
+            rows = np.empty((len(ids), 4))
+            rows[:, 0] = ids
             rows[:, 1] = t
-            rows[:, 2:] = np.array([f.center for f in features])
+            rows[:, 2:] = centers
             self._rows.append(rows)
 
     def _choose_frame(self, t: float) -> FrameLike | None:
@@ -183,69 +187,73 @@ class Tracker:
 
     def _adopt(self, corners: np.ndarray, models: list[np.ndarray], t_frame: float) -> None:
         cfg = self.config
-        kept = self.features if cfg.reinit.keep_tracks else []
-        new = []
-        for c, m in zip(corners, models, strict=True):
-            if kept and min(np.hypot(*(f.center - c)) for f in kept) < cfg.detection.min_distance:
-                continue
-            new.append(Feature(self._next_id, c.copy(), m))
-            self._next_id += 1
-        self.features = kept + new
-        self._starved = {f.id: self._starved.get(f.id, 0) for f in self.features}
-        self._n_init = len(self.features)
+        bank = self.bank
+        if not cfg.reinit.keep_tracks:
+            bank.clear()
+        corners = np.asarray(corners, dtype=np.float64).reshape(-1, 2)
+        take = np.ones(len(corners), bool)
+        if len(bank):  # survivors keep going; new corners too close to one of them are not adopted
+            d = np.hypot(*(corners[:, None, :] - bank.centers[None, :, :]).transpose(2, 0, 1))
+            take = d.min(axis=1) >= cfg.detection.min_distance
+        idx = np.flatnonzero(take)
+        ids = self._next_id + np.arange(len(idx), dtype=np.int64)
+        self._next_id += len(idx)
+        new_c = corners[idx].copy()
+        bank.add(ids, new_c, [models[i] for i in idx])
+        self._n_init = len(bank)
         self.stats.initialisations += 1
-        self.stats.features_detected.append(len(new))
+        self.stats.features_detected.append(len(idx))
         self._need_init = False
-        self._emit(t_frame, new)
-
-    def _inside(self, c: np.ndarray) -> bool:
-        m = self.config.detection.half + self.config.tracking.border_margin
-        w, h = self.sensor_size
-        return m <= c[0] <= w - 1 - m and m <= c[1] <= h - 1 - m
+        self._emit(t_frame, ids, new_c)
 
     def _process(self, ef: EventFrame) -> FrameResult | None:
         cfg = self.config
         reinit = False
         if self._need_init:
             reinit = self._try_initialise(ef.t_end)
-            if not self.features:  # tracking is suspended until a usable frame is reached
+            if not len(self.bank):  # tracking is suspended until a usable frame is reached
                 self.stats.events_skipped += ef.n_events
                 return None
         self.stats.event_frames += 1
         t0 = time.perf_counter()
-        regs = self.register(ef.image, self.features, cfg.detection.half, cfg.tracking, cfg.icp)
+        bank = self.bank
+        reg = self.register(ef.image, bank, cfg.detection.half, cfg.tracking, cfg.icp)
         self.stats.seconds["registration"] += time.perf_counter() - t0
-        survivors = []
-        for f, r in zip(self.features, regs, strict=True):
-            if not r.ok:
-                self._starved[f.id] += 1
-                if self._starved[f.id] > cfg.tracking.max_starved_frames:
-                    self.stats.dropped["data_points"] += 1
-                    continue
-                survivors.append(f)
-                continue
-            self._starved[f.id] = 0
-            c = apply(r.T, f.center)
-            if cfg.tracking.max_step > 0 and np.hypot(*(c - f.center)) > cfg.tracking.max_step:
-                self.stats.dropped["step"] += 1
-                continue
-            if not self._inside(c):
-                self.stats.dropped["border"] += 1
-                continue
-            survivors.append(Feature(f.id, c, apply(r.T, f.model)))
-        self.features = survivors
-        self._emit(ef.t, self.features)
-        if not self._need_init and len(self.features) < cfg.reinit.min_fraction * self._n_init:
+        # §3.4: discard features without enough data points (after max_starved_frames), moved too far, or too
+        # close to the border; the others move with their registration
+        ok = reg.ok
+        bank.starved = np.where(ok, 0, bank.starved + 1)
+        starved_out = ~ok & (bank.starved > cfg.tracking.max_starved_frames)
+        c = np.where(
+            ok[:, None],
+            np.einsum("kij,kj->ki", reg.T[:, :2, :2], bank.centers) + reg.T[:, :2, 2],
+            bank.centers,
+        )
+        too_far = np.zeros_like(ok)
+        if cfg.tracking.max_step > 0:
+            too_far = ok & (np.hypot(*(c - bank.centers).T) > cfg.tracking.max_step)
+        tc = cfg.tracking
+        m = tc.edge_distance if tc.edge_distance > 0 else cfg.detection.half + tc.border_margin
+        w, h = self.sensor_size
+        inside = (c[:, 0] >= m) & (c[:, 0] <= w - 1 - m) & (c[:, 1] >= m) & (c[:, 1] <= h - 1 - m)
+        outside = ok & ~too_far & ~inside
+        self.stats.dropped["data_points"] += int(starved_out.sum())
+        self.stats.dropped["step"] += int(too_far.sum())
+        self.stats.dropped["border"] += int(outside.sum())
+        if ok.any():
+            bank.centers = c
+            bank.A = np.where(ok[:, None, None], reg.T @ bank.A, bank.A)
+        bank.keep(~(starved_out | too_far | outside))
+        self._emit(ef.t, bank.ids, bank.centers)
+        if not self._need_init and len(bank) < cfg.reinit.min_fraction * self._n_init:
             # §3.4: too few features left: reinitialise on the frame closest to this event frame
             self._need_init = True
             self._trigger_t = ef.t_end
             self._pending = None
             if not cfg.reinit.keep_tracks:
-                self.features = []
+                bank.clear()
             reinit = self._try_initialise(ef.t_end) or reinit
-        ids = np.array([f.id for f in self.features], dtype=np.int64)
-        pos = np.array([f.center for f in self.features]).reshape(-1, 2)
-        return FrameResult(ef, ids, pos, reinit)
+        return FrameResult(ef, bank.ids.copy(), bank.centers.copy(), reinit)
 
 
 class TrackResult(NamedTuple):

@@ -1,5 +1,9 @@
 """Data points (§3.3.1) and ICP registration (§3.3.2), the paper's reference backend: open3d, one call per feature.
 
+The tracker keeps its live features in a :class:`FeatureBank` (arrays); a backend registers all of them for one event
+frame and returns a :class:`BatchRegistration`. The per-feature backends (``open3d``, ``numpy``) are wrapped by
+:func:`register_bank_per_feature`; ``fast`` (:mod:`tracker.fast`) registers the bank directly.
+
 Each data point is paired with its nearest model point (§3.3.2), so the data points are open3d's *source* and the
 model points its *target*; the estimated transform is inverted to move the model points and the corner onto the data.
 All points live in the image plane (z = 0); a solution that mirrors the plane is rejected.
@@ -43,6 +47,23 @@ def data_points(
         return pts[:0]
     d, _ = cKDTree(feature.model).query(pts, k=1, distance_upper_bound=max_model_distance + 1e-9)
     return pts[np.isfinite(d)]
+
+
+COLLINEAR_VAR = 1e-6  # px^2: data points whose spread across their main direction is below this lie on a line
+
+
+def collinear(pts: np.ndarray) -> bool:
+    """True when the points lie on one line (smaller eigenvalue of their covariance <= COLLINEAR_VAR).
+
+    Such data points leave the motion along the line undetermined, and the planar point-to-point estimate is then
+    ambiguous between a rotation and a reflection (open3d returns either, depending on rounding), so a rigid
+    registration is counted as failed, like too few data points (§3.4), by every backend. (A translation has no
+    such ambiguity.)"""
+    d = pts - pts.mean(axis=0)
+    a, b, c = float(d[:, 0] @ d[:, 0]), float(d[:, 0] @ d[:, 1]), float(d[:, 1] @ d[:, 1])
+    n = len(pts)
+    lam = 0.5 * (a + c) - np.hypot(0.5 * (a - c), b)
+    return lam / n <= COLLINEAR_VAR
 
 
 def _to3(p: np.ndarray) -> np.ndarray:
@@ -135,7 +156,7 @@ def register_per_feature(
     out = []
     for f in features:
         data = data_points(event_image, f, half, tracking.max_model_distance)
-        if len(data) < tracking.min_data_points:
+        if len(data) < tracking.min_data_points or (icp.transform == "rigid" and collinear(data)):
             out.append(Registration(IDENTITY, len(data), False, 0.0, 0.0))
             continue
         T_dm, fitness, rmse, mirrored = solver(data, f.model, icp)
@@ -156,14 +177,135 @@ def register_numpy(event_image, features, half, tracking, icp) -> list[Registrat
     return register_per_feature(event_image, features, half, tracking, icp, icp_numpy)
 
 
+class BatchRegistration(NamedTuple):
+    """The registrations of all K live features of one event frame (the fields of :class:`Registration`)."""
+
+    T: np.ndarray  # K x 3 x 3, identity where not ok
+    n_data: np.ndarray  # K int64
+    ok: np.ndarray  # K bool
+    fitness: np.ndarray  # K
+    rmse: np.ndarray  # K
+
+    @classmethod
+    def from_list(cls, regs: list[Registration]) -> BatchRegistration:
+        if not regs:
+            return cls(
+                np.zeros((0, 3, 3)), np.zeros(0, np.int64), np.zeros(0, bool), np.zeros(0), np.zeros(0)
+            )
+        return cls(
+            np.array([r.T for r in regs]),
+            np.array([r.n_data for r in regs], dtype=np.int64),
+            np.array([r.ok for r in regs], dtype=bool),
+            np.array([r.fitness for r in regs], dtype=np.float64),
+            np.array([r.rmse for r in regs], dtype=np.float64),
+        )
+
+    def to_list(self) -> list[Registration]:
+        return [
+            Registration(
+                self.T[k], int(self.n_data[k]), bool(self.ok[k]), float(self.fitness[k]), float(self.rmse[k])
+            )
+            for k in range(len(self.ok))
+        ]
+
+
+def apply_batch(T: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Apply K 3x3 transforms to K points (K x 2)."""
+    return np.einsum("kij,kj->ki", T[:, :2, :2], pts) + T[:, :2, 2]
+
+
+class FeatureBank:
+    """The live features as arrays.
+
+    Each feature's model points are stored in the frame where they were detected, with the accumulated rigid
+    transform ``A`` (K x 3 x 3) that moves them to the current frame: the estimated transforms move the model points
+    and the corner for the next event frame (§3.3.2), and rigid motions keep distances, so per-model search structures
+    built once per (re)initialisation stay valid (``cache``, cleared whenever the storage is rebuilt)."""
+
+    def __init__(self) -> None:
+        self.ids = np.zeros(0, np.int64)
+        self.centers = np.zeros((0, 2))
+        self.A = np.zeros((0, 3, 3))
+        self.starved = np.zeros(0, np.int64)  # consecutive event frames without enough data points
+        self.slots = np.zeros(0, np.int64)  # storage slot of each live feature's model
+        self.points = np.zeros((0, 2))  # every stored model, packed, in its detection frame
+        self.offsets = np.zeros(1, np.int64)  # slot s owns points[offsets[s]:offsets[s + 1]]
+        self.cache: dict = {}
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    def model(self, k: int) -> np.ndarray:
+        """Current model points (image coordinates) of live feature ``k``."""
+        s = self.slots[k]
+        return apply(self.A[k], self.points[self.offsets[s] : self.offsets[s + 1]])
+
+    def features(self) -> list[Feature]:
+        return [Feature(int(i), self.centers[k].copy(), self.model(k)) for k, i in enumerate(self.ids)]
+
+    def add(self, ids: np.ndarray, centers: np.ndarray, models: list[np.ndarray]) -> None:
+        """Append new features (their models in the current frame); the storage is compacted to the live ones."""
+        old = [self.points[self.offsets[s] : self.offsets[s + 1]] for s in self.slots]
+        stored = old + [np.asarray(m, dtype=np.float64).reshape(-1, 2) for m in models]
+        sizes = np.array([len(m) for m in stored], dtype=np.int64)
+        self.offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+        self.points = np.ascontiguousarray(np.concatenate(stored)) if stored else np.zeros((0, 2))
+        n = len(models)
+        self.slots = np.arange(len(stored), dtype=np.int64)
+        self.ids = np.concatenate([self.ids, np.asarray(ids, dtype=np.int64)])
+        self.centers = np.concatenate([self.centers, np.asarray(centers, dtype=np.float64).reshape(-1, 2)])
+        self.A = np.concatenate([self.A, np.broadcast_to(np.eye(3), (n, 3, 3))])
+        self.starved = np.concatenate([self.starved, np.zeros(n, np.int64)])
+        self.cache = {}
+
+    def keep(self, mask: np.ndarray) -> None:
+        """Keep the live features where ``mask`` is True (the storage and the cache stay valid)."""
+        self.ids, self.centers, self.A = self.ids[mask], self.centers[mask], self.A[mask]
+        self.starved, self.slots = self.starved[mask], self.slots[mask]
+
+    def clear(self) -> None:
+        self.keep(np.zeros(len(self), bool))
+
+    def move(self, T: np.ndarray) -> None:
+        """Move every live feature's corner and model by its transform (K x 3 x 3)."""
+        self.centers = apply_batch(T, self.centers)
+        self.A = T @ self.A
+
+
+def register_bank_per_feature(
+    event_image: np.ndarray, bank: FeatureBank, half: int, tracking: TrackingConfig, icp: IcpConfig, register
+) -> BatchRegistration:
+    """A per-feature backend (the list signature of :data:`BACKENDS`) applied to a :class:`FeatureBank`."""
+    return BatchRegistration.from_list(register(event_image, bank.features(), half, tracking, icp))
+
+
 BACKENDS = {"open3d": register_open3d, "numpy": register_numpy}
+BANK_BACKENDS: dict = {}  # name -> register(event_image, bank, half, tracking, icp) -> BatchRegistration
+
+
+def _load(name: str) -> None:
+    if name == "fast" and "fast" not in BACKENDS:
+        from tracker import fast  # noqa: F401  (registers itself)
 
 
 def get_backend(name: str):
-    if name == "fast" and "fast" not in BACKENDS:
-        from tracker import fast  # noqa: F401  (registers itself)
+    """The per-feature signature: register(event_image, features, half, tracking, icp) -> list[Registration]."""
+    _load(name)
     if name not in BACKENDS:
         raise ValueError(
             f"unknown tracker backend {name!r}; expected one of {sorted(set(BACKENDS) | {'fast'})}"
         )
     return BACKENDS[name]
+
+
+def get_bank_backend(name: str):
+    """register(event_image, bank, half, tracking, icp) -> BatchRegistration for backend ``name``."""
+    _load(name)
+    if name in BANK_BACKENDS:
+        return BANK_BACKENDS[name]
+    per_feature = get_backend(name)
+
+    def register(event_image, bank, half, tracking, icp):
+        return register_bank_per_feature(event_image, bank, half, tracking, icp, per_feature)
+
+    return register
