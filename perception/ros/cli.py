@@ -31,11 +31,9 @@ def _parser() -> argparse.ArgumentParser:
         "--camera-size",
         type=_size,
         default=None,
-        help="WIDTHxHEIGHT (default: 320x240 for sim, else the profile's)",
+        help="WIDTHxHEIGHT (default: the profile's, 640x480)",
     )
-    s.add_argument(
-        "--camera-rate", type=float, default=None, help="Hz (default: 10 for sim, else the profile's)"
-    )
+    s.add_argument("--camera-rate", type=float, default=None, help="Hz (default: the profile's, 30 for sim)")
     s.add_argument(
         "--rate",
         type=float,

@@ -22,8 +22,6 @@ import numpy as np
 
 from perception.recording import Frames, MessageSink, recording_detector_factory
 
-SIM_PROFILE_CAMERA = ((320, 240), 10.0)  # behaviors.mission's default for the sim profile
-
 
 class BridgeError(ValueError):
     """Bad bridge configuration (world, camera, target marker)."""
@@ -34,9 +32,8 @@ class SimBridgeConfig:
     world: str = "default"  # "default", a world YAML file, or "random" (seeded by ``seed``)
     seed: int = 0
     camera_profile: str = "sim"  # sim | real-robot (sim.sensors.CAMERA_PROFILES, the paper §4.7)
-    # None: the profile's, except for the sim profile: 320x240 at 10 Hz, as eventbot-mission (rendering cost)
-    camera_size: tuple[int, int] | None = None
-    camera_rate: float | None = None  # Hz
+    camera_size: tuple[int, int] | None = None  # (width, height); None: the profile's (640x480)
+    camera_rate: float | None = None  # Hz; None: the profile's
     clock_dt: float = 0.02  # s of sim time per step and /clock message (the odometry period, 50 Hz)
     control_dt: float = 0.1  # s, tree tick period (the lidar period), as behaviors.mission
     map_period: float = 1.0  # s of sim time between /map messages (map_server-like latched topic)
@@ -131,8 +128,6 @@ class SimSession:
         spec = random_world_spec(cfg.seed) if cfg.world == "random" else load_world_spec(cfg.world)
         cam = camera_profile(cfg.camera_profile)
         size, rate = cfg.camera_size, cfg.camera_rate
-        if cfg.camera_profile == "sim":
-            size, rate = size or SIM_PROFILE_CAMERA[0], rate or SIM_PROFILE_CAMERA[1]
         if size is not None:
             cam = dataclasses.replace(cam, width=int(size[0]), height=int(size[1]))
         if rate is not None:
