@@ -51,6 +51,9 @@ class DetectionConfig:
     blur_sigma: float = 0.0  # Gaussian blur before Canny (0: none, as the paper)
     subpixel_edges: bool = False  # model points moved onto the sub-pixel gradient maximum (not in the paper)
     subpixel_corners: bool = False  # corners refined with cv2.cornerSubPix (not in the paper)
+    # smaller / larger eigenvalue of the structure tensor a corner needs (0: no test, as the paper); a corner on a
+    # straight edge (one large eigenvalue) cannot be tracked along the edge (not in the paper)
+    min_eigen_ratio: float = 0.0
 
     def __post_init__(self) -> None:
         if self.patch_size < 3 or self.patch_size % 2 == 0:
@@ -61,6 +64,8 @@ class DetectionConfig:
             raise ConfigError(f"detection.max_corners must be >= 1, got {self.max_corners}")
         if not 0 < self.quality_level < 1:
             raise ConfigError(f"detection.quality_level must be in (0, 1), got {self.quality_level}")
+        if not 0 <= self.min_eigen_ratio <= 1:
+            raise ConfigError(f"detection.min_eigen_ratio must be in [0, 1], got {self.min_eigen_ratio}")
         if self.canny_low > self.canny_high:
             raise ConfigError(
                 f"detection.canny_low ({self.canny_low}) must not exceed detection.canny_high ({self.canny_high})"

@@ -97,6 +97,14 @@ def detect_corners(gray: np.ndarray, cfg: DetectionConfig, margin: int) -> np.nd
     )
     if pts is None:
         return np.zeros((0, 2))
+    if cfg.min_eigen_ratio > 0:
+        eig = cv2.cornerEigenValsAndVecs(gray, cfg.block_size, 3)
+        ij = np.round(pts.reshape(-1, 2)).astype(int)
+        lam = eig[ij[:, 1], ij[:, 0], :2]
+        ratio = lam.min(axis=1) / np.maximum(lam.max(axis=1), 1e-12)
+        pts = pts[ratio >= cfg.min_eigen_ratio]
+        if not len(pts):
+            return np.zeros((0, 2))
     if cfg.subpixel_corners:
         crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.01)
         pts = cv2.cornerSubPix(gray, pts.astype(np.float32), (3, 3), (-1, -1), crit)
