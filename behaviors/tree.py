@@ -4,7 +4,8 @@
 Mission (Parallel, succeeds with Task)
 ├── ToBlackboard (Parallel)
 │   ├── Sensors_To_BB     sensors -> SLAM -> map -> blackboard (always RUNNING)
-│   └── Camera_Coverage   which surfaces the camera has looked at
+│   ├── Camera_Coverage   which surfaces the camera has looked at
+│   └── Event_Features    (with the event camera) DAVIS events -> feature tracks on the blackboard
 ├── Detect_ArUco          detection on every new image, in parallel with everything (always RUNNING)
 └── Task_Timeout          sim-clock time budget
     └── Task (Selector)
@@ -25,6 +26,7 @@ from dataclasses import dataclass, field
 
 import py_trees
 
+from behaviors.event_nodes import EventFeatures
 from behaviors.frontiers import CoverageConfig, FrontierConfig
 from behaviors.navigation import ExploreFrontiers, InspectSurfaces, NavConfig, NavigateToGoal, Recover
 from behaviors.nodes import (
@@ -52,6 +54,8 @@ class TreeConfig:
     approach_controller: ControllerConfig = field(default_factory=lambda: ControllerConfig(max_v=0.25))
     nav: NavConfig = field(default_factory=NavConfig)
     coverage: CoverageConfig = field(default_factory=CoverageConfig)
+    # Event_Features (DAVIS -> event-ICP tracker -> /event_tracks) under ToBlackboard
+    event_camera: bool = False
 
 
 def build_task(cfg: TreeConfig) -> py_trees.behaviour.Behaviour:
@@ -95,7 +99,8 @@ def build_tree(cfg: TreeConfig | None = None) -> py_trees.behaviour.Behaviour:
         children=[
             SensorsToBlackboard("Sensors_To_BB"),
             CameraCoverageUpdate("Camera_Coverage", cfg.coverage),
-        ],
+        ]
+        + ([EventFeatures("Event_Features")] if cfg.event_camera else []),
     )
     return py_trees.composites.Parallel(
         "Mission",

@@ -1,0 +1,58 @@
+"""The event-camera behaviour: DAVIS packets -> the event-ICP tracker -> live feature tracks on the blackboard.
+
+``setup(event_source=...)`` receives anything with ``poll_packets() -> list`` of DAVIS packets (the fields of
+``sim.davis.DavisReading``), ``K`` and ``sensor_size`` (the simulator's ``sim.davis.DavisRig``, or a ROS 2 bridge).
+Without a source the behaviour does nothing and stays RUNNING, so the tree is the same with or without a DAVIS.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from py_trees.common import Status
+
+from behaviors.nodes import _Node
+from perception.event_features import EventFeaturesConfig, EventFeatureTracker, LiveTracks
+
+
+class EventFeatures(_Node):
+    """Feeds every new DAVIS packet to the tracker and writes ``/event_tracks`` (:class:`LiveTracks`)."""
+
+    WRITE = ("event_tracks",)
+
+    def __init__(self, name: str, config: EventFeaturesConfig | None = None):
+        super().__init__(name)
+        self.config = config or EventFeaturesConfig()
+        self.source = None
+        self.module: EventFeatureTracker | None = None
+
+    def setup(self, **kwargs) -> None:
+        super().setup(**kwargs)
+        self.source = kwargs.get("event_source", self.source)
+        if self.source is not None and self.module is None:
+            self.module = EventFeatureTracker(self.source.K, self.source.sensor_size, self.config)
+
+    def update(self) -> Status:
+        if self.source is None or self.module is None:
+            self.feedback_message = "no event camera"
+            return Status.RUNNING
+        for packet in self.source.poll_packets():
+            self.module.process(packet)
+        live: LiveTracks = self.module.live
+        self.bb.event_tracks = live
+        self.feedback_message = f"{len(live.ids)} features, {live.n_events} events"
+        return Status.RUNNING
+
+
+def event_outputs(node: EventFeatures, out: str | Path) -> dict | None:
+    """Tracker metrics for the run's summary; writes the overlay video and stills into ``out/event_camera``."""
+    if node.module is None:
+        return None
+    m = node.module.metrics()
+    files = node.module.write_overlay(Path(out) / "event_camera")
+    m["overlay"] = [str(p.relative_to(out)) for p in files]
+    sensor = getattr(node.source, "davis", None)
+    if sensor is not None and hasattr(sensor, "stats"):
+        m["sensor"] = sensor.stats()
+    m["tracker_backend"] = node.module.tracker_config.backend
+    return m
