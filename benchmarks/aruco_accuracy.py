@@ -9,7 +9,8 @@ solution is more than 5 degrees further from the truth than the other one). Two 
 memory reset before each frame), and sequences (for each angle the camera backs away from 0.5 m to 4 m in 10 cm steps
 at 30 Hz, memory kept). The main sweep uses the camera's 3 x 3 supersampling (pixels integrate light, as a sensor's
 do); a second sweep at one sample per pixel (the camera's default) shows what aliased edges cost. Detection time per
-frame: per frame the median of 25 calls, on ten frames.
+frame (OpenCV on one thread): CPU time of the calling thread and wall-clock time, per frame the median of 25 calls,
+on ten frames.
 
     .venv/bin/python benchmarks/aruco_accuracy.py [--out out/aruco_accuracy] [--samples 3] [--supersample 3]
 
@@ -120,20 +121,32 @@ def sweep(world: World, det: ArucoDetector, samples: int, seed: int):
 
 
 def time_detection(det: ArucoDetector, frames: list[np.ndarray], repeats: int = 25) -> dict:
-    """Detection with pose, ms per 640 x 480 frame: per frame the median over ``repeats`` calls (the CPU is shared:
-    the median of repeats rejects other processes' bursts), then the median and maximum over frames."""
-    per_frame = []
-    for img in frames:
-        ts = []
-        for _ in range(repeats):
-            det.reset()
-            t0 = time.perf_counter()
-            det.detect(img)
-            ts.append(1e3 * (time.perf_counter() - t0))
-        per_frame.append(float(np.median(ts)))
+    """Detection with pose per 640 x 480 frame, OpenCV on one thread: wall-clock ms (per frame the median of
+    ``repeats`` calls) and CPU ms of the calling thread (unaffected by other processes on a shared machine); the
+    median and maximum over frames."""
+    import cv2
+
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    wall, cpu = [], []
+    try:
+        for img in frames:
+            w, c = [], []
+            for _ in range(repeats):
+                det.reset()
+                t0, c0 = time.perf_counter(), time.thread_time()
+                det.detect(img)
+                w.append(1e3 * (time.perf_counter() - t0))
+                c.append(1e3 * (time.thread_time() - c0))
+            wall.append(float(np.median(w)))
+            cpu.append(float(np.median(c)))
+    finally:
+        cv2.setNumThreads(threads)
     return {
-        "ms_median": float(np.median(per_frame)),
-        "ms_max": float(np.max(per_frame)),
+        "wall_ms_median": float(np.median(wall)),
+        "wall_ms_max": float(np.max(wall)),
+        "cpu_ms_median": float(np.median(cpu)),
+        "cpu_ms_max": float(np.max(cpu)),
         "frames": len(frames),
     }
 
@@ -170,9 +183,11 @@ def main(argv: list[str] | None = None) -> int:
 
     summary = summarise(cells, seq)
     summary["supersample"] = args.supersample
-    summary["ms_per_frame_median"] = timing["ms_median"]
-    summary["ms_per_frame_max"] = timing["ms_max"]
-    summary["targets"]["le_10ms_per_frame"] = timing["ms_max"] <= 10.0
+    summary["cpu_ms_per_frame_median"] = timing["cpu_ms_median"]
+    summary["cpu_ms_per_frame_max"] = timing["cpu_ms_max"]
+    summary["wall_ms_per_frame_median"] = timing["wall_ms_median"]
+    summary["wall_ms_per_frame_max"] = timing["wall_ms_max"]
+    summary["targets"]["le_10ms_per_frame"] = timing["cpu_ms_max"] <= 10.0
     label = f"{args.supersample}x{args.supersample} samples per pixel"
     print(f"== camera at {label}, averaged")
     print_table(cells, seq)

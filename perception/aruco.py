@@ -3,8 +3,8 @@
 Detection is OpenCV's ``cv2.aruco.ArucoDetector``; the pose of each marker comes from
 ``cv2.solvePnPGeneric(..., SOLVEPNP_IPPE_SQUARE)``, which returns the two poses a planar square admits (the true one and
 its mirror about the line of sight). Both are kept. The one reported is the one with the lower reprojection error
-when that error is decisively lower (ratio below ``ArucoConfig.decisive_ratio``); otherwise, in a sequence, the one
-whose rotation is closer to the previous pose of the same id (state the detector holds; :meth:`ArucoDetector.reset`
+when that error is decisively lower (``ArucoConfig.decisive_ratio`` and ``decisive_gap_px``); otherwise, in a
+sequence, the one whose rotation is closer to the previous pose of the same id (state the detector holds; :meth:`ArucoDetector.reset`
 clears it), and only failing that the lower error.
 
 Frames: ``T_cam_marker`` maps marker coordinates to the OpenCV camera frame (x right, y down, z forward). The marker
@@ -98,10 +98,13 @@ class ArucoConfig:
     # cornerSubPix is biased at the convex corner of a square; see benchmarks/aruco_accuracy.py for the figures.
     edge_refinement: bool = True
     edge_iterations: int = 2
-    # Ambiguity: below this ratio of the lower to the higher reprojection error, the error decides even against the
-    # previous pose; above it, the solution consistent with the previous pose of the same id wins. In the simulator
-    # sweep (benchmarks/aruco_accuracy.py) every wrong lowest-error pick had a ratio >= 0.26, right ones any ratio.
+    # Ambiguity: the reprojection error decides, even against the previous pose, when the lower/higher error ratio
+    # is below decisive_ratio and the errors differ by more than decisive_gap_px (differences below ~0.2 px are
+    # corner noise); otherwise the solution consistent with the previous pose of the same id wins. Measured in the
+    # simulator (270 views, 1 and 3x3 samples per pixel, 10-60 deg, 0.5-4 m): no wrong lowest-error pick passed both
+    # tests; 106 of the 123 right picks with a ratio below 0.2 did.
     decisive_ratio: float = 0.2
+    decisive_gap_px: float = 0.2
     # Previous pose kept per id for this long (seconds of the ``t`` passed to detect; when t is None, until reset()).
     track_max_age: float = 1.0
     # A previous pose only decides when one solution is within this rotation of it (degrees).
@@ -121,6 +124,8 @@ class ArucoConfig:
             raise ArucoError(f"marker_size must be positive metres or None, got {self.marker_size}")
         if not 0.0 < self.decisive_ratio <= 1.0:
             raise ArucoError(f"decisive_ratio must be in (0, 1], got {self.decisive_ratio}")
+        if self.decisive_gap_px < 0:
+            raise ArucoError(f"decisive_gap_px must be >= 0, got {self.decisive_gap_px}")
         if self.edge_iterations < 0:
             raise ArucoError(f"edge_iterations must be >= 0, got {self.edge_iterations}")
         if self.subpix_window < 1:
@@ -402,12 +407,13 @@ class ArucoDetector:
             return det
         cfg = self.config
         best = sols[0]  # lowest reprojection error
-        ratio = 0.0
+        decisive = True
         if len(sols) > 1:
             e0, e1 = sols[0].reprojection_error, sols[1].reprojection_error
             ratio = float(e0 / e1) if e1 > 0 else 1.0
+            decisive = ratio < cfg.decisive_ratio and e1 - e0 > cfg.decisive_gap_px
         choice = "error"
-        if ratio >= cfg.decisive_ratio:
+        if not decisive:
             choice = "error-ambiguous"
             prev = self._previous.get(det.id)
             fresh = prev is not None and (
