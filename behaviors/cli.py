@@ -45,6 +45,11 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--standoff", type=float, default=0.5, help="m in front of the marker to stop at")
     p.add_argument("--max-sim-time", type=float, default=300.0, help="time budget in sim seconds")
     p.add_argument("--gui", action="store_true", help="open pybullet's window")
+    p.add_argument(
+        "--event-camera",
+        action="store_true",
+        help="a DAVIS on the robot and the event-ICP feature tracker (metrics in summary.json)",
+    )
     p.add_argument("--out", default="out/mission", help="run folder")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     a = p.parse_args(argv)
@@ -73,6 +78,7 @@ def main(argv=None) -> int:
         marker_size=a.marker_size,
         max_sim_time=a.max_sim_time,
         gui=a.gui,
+        event_camera=a.event_camera,
         tree=dataclasses.replace(TreeConfig(), standoff=a.standoff),
     )
     try:

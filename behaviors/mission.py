@@ -46,6 +46,7 @@ class MissionConfig:
     gui: bool = False
     progress_period: float = 10.0  # s of sim time between progress lines
     max_overlays: int = 12
+    event_camera: bool = False  # a DAVIS on the robot (sim.davis) and the event-ICP tracker (Event_Features)
     tree: TreeConfig = field(default_factory=TreeConfig)
     grid: GridConfig = field(default_factory=GridConfig)
     slam: SlamConfig = field(default_factory=SlamConfig)
@@ -153,7 +154,9 @@ def run_mission(cfg: MissionConfig, out: str | Path, progress: Callable[[str], N
     world = World(spec, seed=cfg.seed, camera_profile=cfg.camera_profile, gui=cfg.gui, camera=cam_cfg)
     try:
         dictionary, target_id, size, gt_marker = _target(cfg, world.markers)
-        tree_cfg = dataclasses.replace(cfg.tree, target_id=target_id, max_sim_time=cfg.max_sim_time)
+        tree_cfg = dataclasses.replace(
+            cfg.tree, target_id=target_id, max_sim_time=cfg.max_sim_time, event_camera=cfg.event_camera
+        )
         resolved = dataclasses.replace(
             cfg,
             dictionary=dictionary,
@@ -163,13 +166,20 @@ def run_mission(cfg: MissionConfig, out: str | Path, progress: Callable[[str], N
             camera_size=(cam_cfg.width, cam_cfg.height),
             camera_rate=cam_cfg.rate_hz,
         )
-        robot = SimRobot(world)
+        rig = None
+        if cfg.event_camera:  # the DAVIS is polled after every physics step
+            from sim.davis import DavisRig
+
+            rig = DavisRig(world)
+        robot = SimRobot(world if rig is None else rig)
         grid = OccupancyGrid.around(world.bounds, cfg.grid, pad=1.0)
         slam = ScanMatchingSlam(cfg.slam, grid=grid, initial_pose=None)
         init_blackboard()
         root = build_tree(tree_cfg)
         tree = py_trees.trees.BehaviourTree(root)
-        tree.setup(robot=robot, slam=slam, detector_factory=_detector_factory(dictionary, size))
+        tree.setup(
+            robot=robot, slam=slam, detector_factory=_detector_factory(dictionary, size), event_source=rig
+        )
         _write_tree(root, out)
         rec = _Recorder()
         bb = py_trees.blackboard.Blackboard
@@ -218,6 +228,10 @@ def run_mission(cfg: MissionConfig, out: str | Path, progress: Callable[[str], N
             camera_profile=cfg.camera_profile,
             target={"dictionary": dictionary, "id": target_id, "size": size},
         )
+        if rig is not None:
+            from behaviors.event_nodes import event_outputs
+
+            summary["event_camera"] = event_outputs(find(root, "Event_Features"), out)
         _write_outputs(out, summary, resolved, rec, grid, bb, gt_marker, root)
         say(
             f"{'SUCCESS' if success else 'FAILURE'}: {reason} (sim {robot.now():.1f} s, real-time factor {summary['real_time_factor']:.2f})"
