@@ -261,9 +261,19 @@ class EventFeatureTracker:
             X = frame.T_world_cam[:3, :3] @ (d * (Kinv @ [x, y, 1.0]))
             X = X + frame.T_world_cam[:3, 3]
             # its track from the frame's time up to the latest common gt sample, then with the others
-            samples = [(t0, frame.T_world_cam)] + [
-                (t, T) for t, T in zip(self._poses_t, self._poses) if t0 + c.gt_step - 1e-9 <= t <= self._gt_t
-            ]
+            # the tracker also reports the feature at the event frame that triggered the detection, whose time
+            # may lie before the frame's: the gt starts there too (pose of the nearest rendered sample)
+            t_first = float(new[new[:, 0] == fid, 1].min())
+            early = [(t_first, self._nearest_pose(t_first))] if t_first < t0 - 1e-9 else []
+            samples = (
+                early
+                + [(t0, frame.T_world_cam)]
+                + [
+                    (t, T)
+                    for t, T in zip(self._poses_t, self._poses)
+                    if t0 + c.gt_step - 1e-9 <= t <= self._gt_t
+                ]
+            )
             rows = []
             alive = True
             for t, T in samples:
@@ -281,6 +291,12 @@ class EventFeatureTracker:
                 self._gt_ids.append(fid)
                 self._gt_X.append(X)
                 self._gt_latest[fid] = np.asarray(rows[-1][2:]) if rows else np.array([x, y])
+
+    def _nearest_pose(self, t: float) -> np.ndarray:
+        times = np.asarray(self._poses_t)
+        if not len(times):
+            raise EventFeaturesError("no camera pose received before the first feature")
+        return self._poses[int(np.argmin(np.abs(times - t)))]
 
     def _corner_depth(self, depth: np.ndarray, x: float, y: float) -> float | None:
         """Depth of the 3-D point under a corner, or None (counted in ``no_gt``) when it has none.

@@ -204,15 +204,16 @@ def associate(
     for eid, tr in est.items():
         groups.setdefault(round(float(tr[0, 0]), 6), []).append(eid)
     match: dict[int, tuple[int, float]] = {}
-    for t0, eids in groups.items():
+    for eids in groups.values():
         cand = []
         for gid, g in gt.items():
-            if g[-1, 0] <= t0:  # gt must go on after the start
-                continue
-            p = _interp_at(g, t0)
-            if p is None:
-                continue
             for eid in eids:
+                t0 = float(est[eid][0, 0])  # its own start, not the rounded group key
+                if g[-1, 0] <= t0:  # gt must go on after the start
+                    continue
+                p = _interp_at(g, t0)
+                if p is None:
+                    continue
                 d = float(np.hypot(*(est[eid][0, 1:] - p)))
                 if d <= radius:
                     cand.append((d, eid, gid))
