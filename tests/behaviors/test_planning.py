@@ -9,6 +9,7 @@ from behaviors.planning import (
     PlannerConfig,
     astar,
     cost_grid,
+    navigable_mask,
     obstacle_ahead,
     plan_path,
 )
@@ -101,3 +102,14 @@ def test_obstacle_ahead_stops_forward_motion():
 def test_bad_path_raises():
     with pytest.raises(ValueError, match="N x 2"):
         PathFollower(np.zeros((3, 3)))
+
+
+def test_navigable_keeps_a_noisy_doorway_open():
+    g = known_room_with_wall()  # 0.8 m gap at x = 2
+    col = g.world_to_cell([[2.0, 0.0]])[0][1]
+    r_mid = g.world_to_cell([[0.0, 2.4]])[0][0]
+    nav = navigable_mask(g)
+    assert nav[r_mid, col]  # the middle of the doorway
+    assert not nav[r_mid + 8, col]  # 0.4 m up: inside the wall
+    d = g.obstacle_distance()
+    assert np.all(d[nav] > PlannerConfig().robot_radius)
