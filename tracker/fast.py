@@ -33,15 +33,15 @@ from tracker.registration import (
     Registration,
 )
 
-CELL = 0.5  # px, side of the candidate-grid cells (smaller: fewer candidates per cell, more cells to build)
+CELL = 1.0  # px, side of the candidate-grid cells (smaller: fewer candidates per cell, more cells to build)
 _EPS = 1e-9  # px, slack of the data-point filter, as the reference backend's cKDTree bound
 
 
 @njit(cache=True)
 def _build_index(points, offsets, radius, cell):
     """Candidate grids of all stored models. Returns origin (S x 2), dims (S x 2: nx, ny), cell_base (S + 1),
-    start (C + 1) and cand: the candidates of global cell c are cand[start[c]:start[c + 1]] (point indices, in
-    increasing order)."""
+    start (C + 1) and cxy: the candidates of global cell c are cxy[start[c]:start[c + 1]] (point coordinates, in
+    increasing point index, so that ties go to the lower index)."""
     n_s = len(offsets) - 1
     origin = np.zeros((n_s, 2))
     dims = np.zeros((n_s, 2), np.int64)
@@ -73,10 +73,10 @@ def _build_index(points, offsets, radius, cell):
         if rep == 2:
             for c in range(total):
                 count[c + 1] += count[c]
-            cand = np.empty(count[total], np.int64)
+            cxy = np.empty((count[total], 2))
             fill = count[:-1].copy()
         else:
-            cand = np.empty(0, np.int64)
+            cxy = np.empty((0, 2))
             fill = np.empty(0, np.int64)
         for s in range(n_s):
             ox, oy = origin[s, 0], origin[s, 1]
@@ -110,28 +110,33 @@ def _build_index(points, offsets, radius, cell):
                                 if rep == 1:
                                     count[c + 1] += 1
                                 else:
-                                    cand[fill[c]] = i
+                                    cxy[fill[c], 0] = qx
+                                    cxy[fill[c], 1] = qy
                                     fill[c] += 1
-    return origin, dims, cell_base, count, cand
+    return origin, dims, cell_base, count, cxy
 
 
-@njit(cache=True)
-def _nearest(x, y, s, points, origin, dims, cell_base, start, cand, cell):
-    """(index, squared distance) of the model point of slot ``s`` nearest to (x, y) within the grid's radius, or
-    (-1, inf); ties go to the lower index."""
-    ix = int(np.floor((x - origin[s, 0]) / cell))
-    iy = int(np.floor((y - origin[s, 1]) / cell))
-    if ix < 0 or iy < 0 or ix >= dims[s, 0] or iy >= dims[s, 1]:
+@njit(cache=True, inline="always")
+def _nearest(x, y, o0, o1, nx, ny, base, start, cxy, inv_cell):
+    """(candidate index, squared distance) of the model point nearest to (x, y) within the grid's radius, or
+    (-1, inf), in the grid of origin (o0, o1), nx x ny cells from global cell ``base``; ties go to the lower point
+    index."""
+    u = (x - o0) * inv_cell
+    v = (y - o1) * inv_cell
+    if not (u >= 0.0 and v >= 0.0):
         return -1, np.inf
-    c = cell_base[s] + iy * dims[s, 0] + ix
+    ix = int(u)
+    iy = int(v)
+    if ix >= nx or iy >= ny:
+        return -1, np.inf
+    c = base + iy * nx + ix
     best, bi = np.inf, -1
     for j in range(start[c], start[c + 1]):
-        q = cand[j]
-        dx = points[q, 0] - x
-        dy = points[q, 1] - y
+        dx = cxy[j, 0] - x
+        dy = cxy[j, 1] - y
         d2 = dx * dx + dy * dy
         if d2 < best:
-            best, bi = d2, q
+            best, bi = d2, j
     return bi, best
 
 
@@ -155,102 +160,73 @@ def _collinear(sx, sy, n):
     return lam / n <= COLLINEAR_VAR
 
 
+@njit(cache=True, inline="always")
+def _accumulate(acc, x, y, q0, q1):
+    acc[0] += x
+    acc[1] += y
+    acc[2] += q0
+    acc[3] += q1
+    acc[4] += q0 * x
+    acc[5] += q0 * y
+    acc[6] += q1 * x
+    acc[7] += q1 * y
+
+
 @njit(cache=True)
-def _match(
-    sx, sy, n, r00, r01, r10, r11, t0, t1, s, points, origin, dims, cell_base, start, cand, cell, rc2, mx, my
-):
-    """Correspondences of the n source points moved by (R, t): fills mx, my with the moved sources' targets (nan when
-    unmatched); returns (matched, fitness, rmse)."""
+def _match(sx, sy, n, r00, r01, r10, r11, t0, t1, s, grid, inv_cell, rc2, acc, jm):
+    """Correspondences of the n source points moved by (R, t), in one pass. Fills ``acc`` with the sums over the
+    matched pairs (moved source x, target q, both relative to the slot's grid origin): [x0, x1, q0, q1, q0 x0,
+    q0 x1, q1 x0, q1 x1] and ``jm`` with each source's candidate index (-1: unmatched). Returns (matched, fitness,
+    rmse, changed): ``changed`` is False when every source kept its correspondence."""
+    origin, dims, cell_base, start, cxy = grid
+    o0, o1, nx, ny, base = origin[s, 0], origin[s, 1], dims[s, 0], dims[s, 1], cell_base[s]
     nc = 0
     err = 0.0
+    changed = False
+    for i in range(8):
+        acc[i] = 0.0
     for i in range(n):
         x = r00 * sx[i] + r01 * sy[i] + t0
         y = r10 * sx[i] + r11 * sy[i] + t1
-        q, d2 = _nearest(x, y, s, points, origin, dims, cell_base, start, cand, cell)
-        if q >= 0 and d2 < rc2:
-            mx[i] = points[q, 0]
-            my[i] = points[q, 1]
+        j, d2 = _nearest(x, y, o0, o1, nx, ny, base, start, cxy, inv_cell)
+        if not d2 < rc2:
+            j = -1
+        if j != jm[i]:
+            changed = True
+            jm[i] = j
+        if j >= 0:
             nc += 1
             err += d2
-        else:
-            mx[i] = np.nan
+            _accumulate(acc, x - o0, y - o1, cxy[j, 0] - o0, cxy[j, 1] - o1)
     if nc == 0:
-        return 0, 0.0, 0.0
-    return nc, nc / n, np.sqrt(err / nc)
+        return 0, 0.0, 0.0, changed
+    return nc, nc / n, np.sqrt(err / nc), changed
 
 
 @njit(cache=True)
 def _icp(
-    sx,
-    sy,
-    n,
-    s,
-    points,
-    origin,
-    dims,
-    cell_base,
-    start,
-    cand,
-    cell,
-    rc2,
-    max_iter,
-    rel_fit,
-    rel_rmse,
-    translation,
-    mx,
-    my,
+    sx, sy, n, nc, fitness, rmse, s, grid, inv_cell, rc2, max_iter, rel_fit, rel_rmse, translation, acc, jm
 ):
-    """Point-to-point ICP of the n source points onto the model of slot s, from the identity (open3d's loop).
-    Returns (r00, r01, r10, r11, t0, t1, fitness, rmse)."""
+    """Point-to-point ICP of the n source points onto the model of slot s from the identity, open3d's loop; the
+    identity's correspondences are given (nc, fitness, rmse, acc, jm as :func:`_match` leaves them).
+
+    When an iteration leaves every correspondence as it was, the next update is the identity (the same pairs are
+    already aligned optimally) and open3d's next check stops: that last, void pass is skipped.
+    Returns (r00, r01, r10, r11, t0, t1, fitness, rmse, iterations)."""
+    o0, o1 = grid[0][s, 0], grid[0][s, 1]
     r00, r01, r10, r11, t0, t1 = 1.0, 0.0, 0.0, 1.0, 0.0, 0.0
-    nc, fitness, rmse = _match(
-        sx,
-        sy,
-        n,
-        r00,
-        r01,
-        r10,
-        r11,
-        t0,
-        t1,
-        s,
-        points,
-        origin,
-        dims,
-        cell_base,
-        start,
-        cand,
-        cell,
-        rc2,
-        mx,
-        my,
-    )
-    for _ in range(max_iter):
+    it = 0
+    while it < max_iter:
+        it += 1
         u00, u01, u10, u11, v0, v1 = 1.0, 0.0, 0.0, 1.0, 0.0, 0.0
         if nc > 0:
-            xm0 = xm1 = qm0 = qm1 = 0.0
-            for i in range(n):
-                if mx[i] == mx[i]:
-                    xm0 += r00 * sx[i] + r01 * sy[i] + t0
-                    xm1 += r10 * sx[i] + r11 * sy[i] + t1
-                    qm0 += mx[i]
-                    qm1 += my[i]
-            xm0 /= nc
-            xm1 /= nc
-            qm0 /= nc
-            qm1 /= nc
+            xm0, xm1, qm0, qm1 = acc[0] / nc, acc[1] / nc, acc[2] / nc, acc[3] / nc
             if not translation:
-                m00 = m01 = m10 = m11 = 0.0
-                for i in range(n):
-                    if mx[i] == mx[i]:
-                        ex = r00 * sx[i] + r01 * sy[i] + t0 - xm0
-                        ey = r10 * sx[i] + r11 * sy[i] + t1 - xm1
-                        fx = mx[i] - qm0
-                        fy = my[i] - qm1
-                        m00 += fx * ex
-                        m01 += fx * ey
-                        m10 += fy * ex
-                        m11 += fy * ey
+                # cross-covariance sum (q - qm)(x - xm)^T from the raw sums
+                m00 = acc[4] - nc * qm0 * xm0
+                m01 = acc[5] - nc * qm0 * xm1
+                m10 = acc[6] - nc * qm1 * xm0
+                m11 = acc[7] - nc * qm1 * xm1
                 det = m00 * m11 - m01 * m10
                 scale = m00 * m00 + m01 * m01 + m10 * m10 + m11 * m11
                 if det < -1e-10 * scale:  # a reflection fits strictly better: open3d picks it too
@@ -261,8 +237,9 @@ def _icp(
                     th = np.arctan2(m10 - m01, m00 + m11)
                     c, sn = np.cos(th), np.sin(th)
                     u00, u01, u10, u11 = c, -sn, sn, c
-            v0 = qm0 - (u00 * xm0 + u01 * xm1)
-            v1 = qm1 - (u10 * xm0 + u11 * xm1)
+            # update in grid-relative coordinates, then moved to image coordinates: q = U (x - o) + v + o
+            v0 = qm0 - (u00 * xm0 + u01 * xm1) + o0 - (u00 * o0 + u01 * o1)
+            v1 = qm1 - (u10 * xm0 + u11 * xm1) + o1 - (u10 * o0 + u11 * o1)
         r00, r01, r10, r11 = (
             u00 * r00 + u01 * r10,
             u00 * r01 + u01 * r11,
@@ -270,57 +247,22 @@ def _icp(
             u10 * r01 + u11 * r11,
         )
         t0, t1 = u00 * t0 + u01 * t1 + v0, u10 * t0 + u11 * t1 + v1
-        nc, f2, r2 = _match(
-            sx,
-            sy,
-            n,
-            r00,
-            r01,
-            r10,
-            r11,
-            t0,
-            t1,
-            s,
-            points,
-            origin,
-            dims,
-            cell_base,
-            start,
-            cand,
-            cell,
-            rc2,
-            mx,
-            my,
-        )
+        nc, f2, r2, changed = _match(sx, sy, n, r00, r01, r10, r11, t0, t1, s, grid, inv_cell, rc2, acc, jm)
         converged = abs(f2 - fitness) < rel_fit and abs(r2 - rmse) < rel_rmse
         fitness, rmse = f2, r2
         if converged:
             break
-    return r00, r01, r10, r11, t0, t1, fitness, rmse
+        if not changed and it < max_iter:
+            it += 1  # the void iteration
+            break
+    return r00, r01, r10, r11, t0, t1, fitness, rmse, it
 
 
 @njit(cache=True)
-def _register(
-    image,
-    centers,
-    A,
-    slots,
-    half,
-    rf2,
-    rc2,
-    max_iter,
-    rel_fit,
-    rel_rmse,
-    translation,
-    min_data,
-    points,
-    origin,
-    dims,
-    cell_base,
-    start,
-    cand,
-    cell,
-):
+def _register(image, centers, A, slots, half, rf2, rc2, max_iter, rel_fit, rel_rmse, translation, min_data, grid,
+              inv_cell):  # fmt: skip
+    """Data points and ICP of every feature; returns the fields of a BatchRegistration and the ICP iterations."""
+    origin, dims, cell_base, start, cxy = grid
     n_k = len(centers)
     h, w = image.shape
     T_out = np.zeros((n_k, 3, 3))
@@ -331,12 +273,14 @@ def _register(
     n_max = (2 * half + 1) * (2 * half + 1)
     sx = np.empty(n_max)
     sy = np.empty(n_max)
-    mx = np.empty(n_max)
-    my = np.empty(n_max)
+    jm = np.empty(n_max, np.int64)
+    acc = np.empty(8)
+    n_iter = np.zeros(n_k, np.int64)
     for k in range(n_k):
         for i in range(3):
             T_out[k, i, i] = 1.0
         s = slots[k]
+        o0, o1, nx, ny, base = origin[s, 0], origin[s, 1], dims[s, 0], dims[s, 1], cell_base[s]
         a00, a01, a10, a11 = A[k, 0, 0], A[k, 0, 1], A[k, 1, 0], A[k, 1, 1]
         ta0, ta1 = A[k, 0, 2], A[k, 1, 2]
         det_a = a00 * a11 - a01 * a10
@@ -345,6 +289,10 @@ def _register(
         cx = int(np.rint(centers[k, 0]))
         cy = int(np.rint(centers[k, 1]))
         n = 0
+        nc = 0
+        err = 0.0
+        for i in range(8):
+            acc[i] = 0.0
         for y in range(max(cy - half, 0), min(cy + half + 1, h)):
             for x in range(max(cx - half, 0), min(cx + half + 1, w)):
                 if image[y, x] == 0:
@@ -353,34 +301,42 @@ def _register(
                 dy = y - ta1
                 px = b00 * dx + b01 * dy
                 py = b10 * dx + b11 * dy
-                q, d2 = _nearest(px, py, s, points, origin, dims, cell_base, start, cand, cell)
-                if q >= 0 and d2 < rf2:
+                j, d2 = _nearest(px, py, o0, o1, nx, ny, base, start, cxy, inv_cell)
+                if d2 < rf2:
                     sx[n] = px
                     sy[n] = py
+                    # the nearest model point is also the ICP's first correspondence (it starts at the identity)
+                    if d2 < rc2:
+                        jm[n] = j
+                        nc += 1
+                        err += d2
+                        _accumulate(acc, px - o0, py - o1, cxy[j, 0] - o0, cxy[j, 1] - o1)
+                    else:
+                        jm[n] = -1
                     n += 1
         n_data[k] = n
         if n < min_data or (not translation and _collinear(sx, sy, n)):
             continue
         # §3.3.2: ICP from the identity, data points onto model points
-        r00, r01, r10, r11, t0, t1, fitness, rmse = _icp(
+        fitness = nc / n
+        rmse = np.sqrt(err / nc) if nc > 0 else 0.0
+        r00, r01, r10, r11, t0, t1, fitness, rmse, n_iter[k] = _icp(
             sx,
             sy,
             n,
+            nc,
+            fitness,
+            rmse,
             s,
-            points,
-            origin,
-            dims,
-            cell_base,
-            start,
-            cand,
-            cell,
+            grid,
+            inv_cell,
             rc2,
             max_iter,
             rel_fit,
             rel_rmse,
             translation,
-            mx,
-            my,
+            acc,
+            jm,
         )
         fit_out[k] = fitness
         rmse_out[k] = rmse
@@ -405,7 +361,7 @@ def _register(
         g1 = -(b10 * ta0 + b11 * ta1)
         T_out[k, 0, 2] = c00 * g0 + c01 * g1 + a00 * j0 + a01 * j1 + ta0
         T_out[k, 1, 2] = c10 * g0 + c11 * g1 + a10 * j0 + a11 * j1 + ta1
-    return T_out, n_data, ok, fit_out, rmse_out
+    return T_out, n_data, ok, fit_out, rmse_out, n_iter
 
 
 def _radius(tracking: TrackingConfig, icp: IcpConfig) -> float:
@@ -429,7 +385,6 @@ def register_fast_bank(
         return BatchRegistration(
             np.zeros((0, 3, 3)), np.zeros(0, np.int64), np.zeros(0, bool), np.zeros(0), np.zeros(0)
         )
-    origin, dims, cell_base, start, cand = _index(bank, _radius(tracking, icp))
     rf = tracking.max_model_distance + _EPS
     out = _register(
         np.ascontiguousarray(event_image, dtype=np.uint8),
@@ -444,15 +399,10 @@ def register_fast_bank(
         float(icp.relative_rmse),
         icp.transform == "translation",
         int(tracking.min_data_points),
-        bank.points,
-        origin,
-        dims,
-        cell_base,
-        start,
-        cand,
-        CELL,
+        _index(bank, _radius(tracking, icp)),
+        1.0 / CELL,
     )
-    return BatchRegistration(*out)
+    return BatchRegistration(*out[:5])
 
 
 def register_fast(
@@ -473,30 +423,20 @@ def icp_fast(source: np.ndarray, target: np.ndarray, cfg: IcpConfig):
     mirrored), like :func:`tracker.registration.icp_open3d`."""
     source = np.asarray(source, dtype=np.float64).reshape(-1, 2)
     target = np.ascontiguousarray(np.asarray(target, dtype=np.float64).reshape(-1, 2))
+    if len(source) == 0 or len(target) == 0:
+        return np.eye(3), 0.0, 0.0, False
+    rc = float(cfg.max_correspondence_distance)
+    grid = _build_index(target, np.array([0, len(target)], np.int64), rc, CELL)
     n = len(source)
-    origin, dims, cell_base, start, cand = _build_index(
-        target, np.array([0, len(target)], np.int64), float(cfg.max_correspondence_distance), CELL
+    sx, sy = np.ascontiguousarray(source[:, 0]), np.ascontiguousarray(source[:, 1])
+    acc, jm = np.empty(8), np.full(n, -2, np.int64)
+    nc, fitness, rmse, _ = _match(
+        sx, sy, n, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0, grid, 1.0 / CELL, rc * rc, acc, jm
     )
-    r00, r01, r10, r11, t0, t1, fitness, rmse = _icp(
-        np.ascontiguousarray(source[:, 0]),
-        np.ascontiguousarray(source[:, 1]),
-        n,
-        0,
-        target,
-        origin,
-        dims,
-        cell_base,
-        start,
-        cand,
-        CELL,
-        float(cfg.max_correspondence_distance) ** 2,
-        int(cfg.max_iterations),
-        float(cfg.relative_fitness),
-        float(cfg.relative_rmse),
-        cfg.transform == "translation",
-        np.empty(n),
-        np.empty(n),
-    )
+    r00, r01, r10, r11, t0, t1, fitness, rmse, _ = _icp(
+        sx, sy, n, nc, fitness, rmse, 0, grid, 1.0 / CELL, rc * rc, int(cfg.max_iterations),
+        float(cfg.relative_fitness), float(cfg.relative_rmse), cfg.transform == "translation", acc, jm,
+    )  # fmt: skip
     T = np.array([[r00, r01, t0], [r10, r11, t1], [0.0, 0.0, 1.0]])
     return T, float(fitness), float(rmse), bool(r00 * r11 - r01 * r10 < 0)
 

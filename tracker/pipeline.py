@@ -16,7 +16,7 @@ import numpy as np
 from tracker.binning import Binner, EventFrame
 from tracker.config import TrackerConfig
 from tracker.detection import detect_features
-from tracker.registration import Feature, FeatureBank, get_bank_backend
+from tracker.registration import Feature, FeatureBank, apply_batch, get_bank_backend
 
 
 class FrameLike(Protocol):
@@ -220,30 +220,32 @@ class Tracker:
         reg = self.register(ef.image, bank, cfg.detection.half, cfg.tracking, cfg.icp)
         self.stats.seconds["registration"] += time.perf_counter() - t0
         # §3.4: discard features without enough data points (after max_starved_frames), moved too far, or too
-        # close to the border; the others move with their registration
+        # close to the border; the others move with their registration (the identity where it failed)
+        tc = cfg.tracking
         ok = reg.ok
         bank.starved = np.where(ok, 0, bank.starved + 1)
-        starved_out = ~ok & (bank.starved > cfg.tracking.max_starved_frames)
-        c = np.where(
-            ok[:, None],
-            np.einsum("kij,kj->ki", reg.T[:, :2, :2], bank.centers) + reg.T[:, :2, 2],
-            bank.centers,
-        )
-        too_far = np.zeros_like(ok)
-        if cfg.tracking.max_step > 0:
-            too_far = ok & (np.hypot(*(c - bank.centers).T) > cfg.tracking.max_step)
-        tc = cfg.tracking
+        c = apply_batch(reg.T, bank.centers)
         m = tc.edge_distance if tc.edge_distance > 0 else cfg.detection.half + tc.border_margin
         w, h = self.sensor_size
-        inside = (c[:, 0] >= m) & (c[:, 0] <= w - 1 - m) & (c[:, 1] >= m) & (c[:, 1] <= h - 1 - m)
-        outside = ok & ~too_far & ~inside
-        self.stats.dropped["data_points"] += int(starved_out.sum())
-        self.stats.dropped["step"] += int(too_far.sum())
-        self.stats.dropped["border"] += int(outside.sum())
-        if ok.any():
-            bank.centers = c
-            bank.A = np.where(ok[:, None, None], reg.T @ bank.A, bank.A)
-        bank.keep(~(starved_out | too_far | outside))
+        cx, cy = c[:, 0], c[:, 1]
+        drop = (cx < m) | (cx > w - 1 - m) | (cy < m) | (cy > h - 1 - m)  # outside, for now
+        if tc.max_step > 0:
+            too_far = np.hypot(cx - bank.centers[:, 0], cy - bank.centers[:, 1]) > tc.max_step
+            drop |= too_far
+        if not ok.all():
+            starved_out = ~ok & (bank.starved > tc.max_starved_frames)
+            drop &= ok
+            drop |= starved_out
+        if drop.any():
+            n_starved = int((drop & ~ok).sum())
+            n_step = int((drop & ok & too_far).sum()) if tc.max_step > 0 else 0
+            self.stats.dropped["data_points"] += n_starved
+            self.stats.dropped["step"] += n_step
+            self.stats.dropped["border"] += int(drop.sum()) - n_starved - n_step
+        bank.centers = c
+        bank.A = reg.T @ bank.A
+        if drop.any():
+            bank.keep(~drop)
         self._emit(ef.t, bank.ids, bank.centers)
         if not self._need_init and len(bank) < cfg.reinit.min_fraction * self._n_init:
             # §3.4: too few features left: reinitialise on the frame closest to this event frame
@@ -253,7 +255,7 @@ class Tracker:
             if not cfg.reinit.keep_tracks:
                 bank.clear()
             reinit = self._try_initialise(ef.t_end) or reinit
-        return FrameResult(ef, bank.ids.copy(), bank.centers.copy(), reinit)
+        return FrameResult(ef, bank.ids, bank.centers, reinit)  # the bank replaces, never mutates, its arrays
 
 
 class TrackResult(NamedTuple):
