@@ -1,7 +1,7 @@
 """The event-ICP tracker as an online perception module of the robot, with ground truth from the rendered depth.
 
 :class:`EventFeatureTracker` takes DAVIS packets as the sensor delivers them (anything with the fields of
-``sim.davis.DavisReading``: ``t``, ``t_start``, ``events``, ``aps_frame``, ``depth``, ``T_world_cam``,
+``sim.davis.DavisReading``: ``t``, ``t_start``, ``t_events``, ``events``, ``aps_frame``, ``depth``, ``T_world_cam``,
 ``pose_times``, ``poses``): APS frames go to the tracker's frame source, from which it takes the frames it needs for
 (re)initialisation (§3.4: frames are obtained as required), and the events go to :meth:`tracker.pipeline.Tracker.step`
 in the chunks they came in.
@@ -193,7 +193,7 @@ class EventFeatureTracker:
         self.processing_s += time.perf_counter() - t1
         self.events += int(packet.events.size)
         self.packets += 1
-        self.sim_span_s += float(packet.t - packet.t_start)
+        self.sim_span_s += float(getattr(packet, "t_events", packet.t) - packet.t_start)
         t2 = time.perf_counter()
         if self.tracker.stats.initialisations != self._inits_seen:
             self._inits_seen = self.tracker.stats.initialisations

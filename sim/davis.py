@@ -92,12 +92,15 @@ class DavisConfig:
 
 @dataclass(frozen=True, eq=False)
 class DavisReading:
-    """One packet: the events of (t_start, t], the APS frame captured at t (if one was due) with its depth and pose.
+    """One packet, delivered at t: the events of (t_start, t_events], the APS frame captured at t (if one was due)
+    with its depth and pose. Events between two rendered samples are known at the later sample: ``t_events`` is the
+    latest sample (events are complete up to it), ``t_start`` the previous packet's ``t_events``.
 
     ``pose_times`` / ``poses`` are the true camera poses at the samples rendered in the packet (evaluation only)."""
 
     t: float
     t_start: float
+    t_events: float
     events: np.ndarray  # EVENT_DTYPE, sorted by t
     aps_frame: np.ndarray | None  # H x W uint8 grey, at t
     T_world_cam: np.ndarray  # 4 x 4 true pose at t, OpenCV camera frame
@@ -227,9 +230,11 @@ class Davis:
         self.events_total += ev.size
         aps, depth = self._aps if self._aps is not None else (None, None)
         self._aps = None
+        t_events = max(self.events.time, self._t_packet)
         r = DavisReading(
             t=t,
             t_start=self._t_packet,
+            t_events=t_events,
             events=ev,
             aps_frame=aps,
             T_world_cam=T.copy(),
@@ -238,7 +243,7 @@ class Davis:
             pose_times=np.asarray(self._pose_t, dtype=np.float64),
             poses=np.asarray(self._poses, dtype=np.float64).reshape(-1, 4, 4),
         )
-        self._t_packet = t
+        self._t_packet = t_events
         self._pose_t, self._poses = [], []
         return r
 

@@ -67,6 +67,7 @@ def _packets(duration: float = 1.0, seed: int = 0):
                 SimpleNamespace(
                     t=float(t),
                     t_start=t_start,
+                    t_events=float(t),
                     events=np.concatenate(chunk),
                     aps_frame=img if aps else None,
                     depth=np.ones((H, W), np.float32) if aps else None,
