@@ -433,7 +433,8 @@ class EventFeatureTracker:
             return
         if len(ev) > self.config.overlay_events:
             ev = ev[np.linspace(0, len(ev) - 1, self.config.overlay_events).astype(int)]
-        gt_ids = np.array(sorted(self._gt_latest), dtype=np.int64)
+        live = set(self.live.ids.tolist())
+        gt_ids = np.array(sorted(i for i in self._gt_latest if i in live), dtype=np.int64)
         gt_pos = np.array([self._gt_latest[i] for i in gt_ids]).reshape(-1, 2)
         self._overlay.append(
             _OverlayFrame(
