@@ -62,20 +62,54 @@ def track_diff(a: np.ndarray, b: np.ndarray) -> dict:
     }
 
 
+def feature_diff(a: np.ndarray, b: np.ndarray) -> dict:
+    """Distance between the rows of tracks that start at the same time and corner in both sets (the same detected
+    feature, whatever its id), at their common times."""
+    from tracker.tracks import split_tracks
+
+    def by_start(
+        tracks,
+    ):  # the same frame may be detected on again: the n-th track from a start is keyed by n
+        out, seen = {}, {}
+        for _, v in sorted(split_tracks(tracks).items()):
+            start = (round(float(v[0, 0]), 9), round(float(v[0, 1]), 6), round(float(v[0, 2]), 6))
+            seen[start] = seen.get(start, -1) + 1
+            out[start + (seen[start],)] = v
+        return out
+
+    sa, sb = by_start(a), by_start(b)
+    d = []
+    for key, va in sa.items():
+        if (vb := sb.get(key)) is not None:
+            at = {round(float(r[0]), 9): r[1:] for r in va}
+            d += [np.hypot(*(at[k] - r[1:])) for r in vb if (k := round(float(r[0]), 9)) in at]
+    d = np.array(d)
+    return {
+        "tracks_a": len(sa),
+        "tracks_b": len(sb),
+        "tracks_common": len(set(sa) & set(sb)),
+        "rows_matched": int(d.size),
+        "mean_px": float(d.mean()) if d.size else float("nan"),
+        "p99_px": float(np.percentile(d, 99)) if d.size else float("nan"),
+    }
+
+
 def run(cfg, events, frames, sensor_size, gt, duration: float) -> dict:
     from tracker.metrics import evaluate_tracks
     from tracker.pipeline import ArrayFrame, ListFrameSource, track_events
 
     src = ListFrameSource([ArrayFrame(t, img) for t, img in frames])
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = track_events(events, src, sensor_size, cfg)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     summ = evaluate_tracks(res.tracks, gt).summary() if len(res.tracks) else {}
     return {
         "tracks": res.tracks,
         "wall_s": wall,
         "events_per_s": events.size / wall,
         "rtf": duration / wall,
+        "cpu_s": cpu,
+        "rtf_cpu": duration / cpu,
         "te_5": summ.get("te_5", float("nan")),
         "age_5": summ.get("age_5", float("nan")),
         "initialisations": res.stats["initialisations"],
@@ -87,14 +121,16 @@ def compare(label: str, cfg, events, frames, sensor_size, gt, duration: float) -
     o3d_run = run(replace(cfg, backend="open3d"), events, frames, sensor_size, gt, duration)
     fast_run = run(replace(cfg, backend="fast"), events, frames, sensor_size, gt, duration)
     diff = track_diff(o3d_run["tracks"], fast_run["tracks"])
+    fdiff = feature_diff(o3d_run["tracks"], fast_run["tracks"])
     for name, r in (("open3d", o3d_run), ("fast", fast_run)):
         print(
-            f"[{label}] {name:6s}: {r['wall_s']:7.3f} s, {r['events_per_s']:12,.0f} events/s, RTF {r['rtf']:7.2f}, "
+            f"[{label}] {name:6s}: {r['wall_s']:7.3f} s wall ({r['cpu_s']:.3f} s CPU), {r['events_per_s']:12,.0f} "
+            f"events/s, RTF {r['rtf']:7.2f} (CPU time: {r['rtf_cpu']:.2f}), "
             f"te_5 {r['te_5']:.4f} px, age_5 {r['age_5']:.3f}, {r['initialisations']} initialisations, "
             f"stage seconds {r['seconds']}"
         )
     ratio = fast_run["events_per_s"] / o3d_run["events_per_s"]
-    print(f"[{label}] ratio fast/open3d {ratio:.1f}; track difference {diff}")
+    print(f"[{label}] ratio fast/open3d {ratio:.1f}; track difference by id and t {diff}; by feature {fdiff}")
     return {
         "ratio": ratio,
         "fast_rtf": fast_run["rtf"],
@@ -103,6 +139,10 @@ def compare(label: str, cfg, events, frames, sensor_size, gt, duration: float) -
         "open3d_events_per_s": o3d_run["events_per_s"],
         "mean_track_diff_px": diff["mean_px"],
         "rows_matched": diff["rows_matched"],
+        "mean_track_diff_px_by_feature": fdiff["mean_px"],
+        "rows_matched_by_feature": fdiff["rows_matched"],
+        "fast_rtf_cpu": fast_run["rtf_cpu"],
+        "open3d_rtf_cpu": o3d_run["rtf_cpu"],
         "rows_open3d": diff["rows_a"],
         "rows_fast": diff["rows_b"],
         "te_5_open3d": o3d_run["te_5"],
