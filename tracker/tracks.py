@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tracker.io import DatasetError
+from tracker.io import DatasetError, _numeric_rows
 
 
 def sort_tracks(tracks: np.ndarray) -> np.ndarray:
@@ -32,24 +32,10 @@ def read_tracks(path: str | os.PathLike) -> np.ndarray:
     path = Path(path)
     if not path.is_file():
         raise DatasetError(f"{path}: tracks file not found")
-    rows = []
-    with open(path) as f:
-        for lineno, raw in enumerate(f, 1):
-            s = raw.strip()
-            if not s or s.startswith("#"):
-                continue
-            parts = s.replace(",", " ").split()
-            if len(parts) != 4:
-                raise DatasetError(f"{path}: line {lineno}: expected 4 columns 'id t x y', got {len(parts)}")
-            try:
-                row = [float(v) for v in parts]
-            except ValueError:
-                raise DatasetError(
-                    f"{path}: line {lineno}: a field is not a number (expected 'id t x y')"
-                ) from None
-            if not all(np.isfinite(row)):
-                raise DatasetError(f"{path}: line {lineno}: a field is not finite")
-            rows.append(row)
+    rows = _numeric_rows(path, (4,), "id t x y")
+    if rows and not np.all(np.isfinite(rows)):
+        bad = int(np.flatnonzero(~np.isfinite(np.asarray(rows)).all(axis=1))[0])
+        raise DatasetError(f"{path}: data row {bad + 1}: a field is not finite (expected 'id t x y')")
     if not rows:
         raise DatasetError(f"{path}: the tracks file is empty (expected lines 'id t x y')")
     return sort_tracks(np.asarray(rows))
