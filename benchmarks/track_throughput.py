@@ -10,7 +10,14 @@ of both against the exact ground truth, and the fast backend's real-time factor 
 
 The main comparison uses the paper's preset with sub-pixel model points and corners (``--set`` changes it): on integer
 edge pixels nearest-neighbour ties are broken by the k-d tree's internal order. The same comparison on the paper's
-integer model points is printed too (``paper_int_*``). The last line printed is one JSON object.
+integer model points is printed too (``paper_int_*``).
+
+``mean_track_diff_px`` compares the rows of the same feature (tracks that start at the same time and corner in both
+runs, the n-th such track with the n-th) at the same time. Ids are running numbers: once one reinitialisation of the
+two runs adopts a different number of features (one feature kept a frame longer is enough to move a reinitialisation
+to another intensity frame), every later id names a different feature, so the figure by id and time
+(``mean_track_diff_px_by_id``) compares unrelated features from there on; it is printed for reference. The last line
+printed is one JSON object.
 """
 
 from __future__ import annotations
@@ -137,10 +144,11 @@ def compare(label: str, cfg, events, frames, sensor_size, gt, duration: float) -
         "open3d_rtf": o3d_run["rtf"],
         "fast_events_per_s": fast_run["events_per_s"],
         "open3d_events_per_s": o3d_run["events_per_s"],
-        "mean_track_diff_px": diff["mean_px"],
-        "rows_matched": diff["rows_matched"],
-        "mean_track_diff_px_by_feature": fdiff["mean_px"],
-        "rows_matched_by_feature": fdiff["rows_matched"],
+        "mean_track_diff_px": fdiff["mean_px"],
+        "rows_matched": fdiff["rows_matched"],
+        "tracks_common": fdiff["tracks_common"],
+        "mean_track_diff_px_by_id": diff["mean_px"],
+        "rows_matched_by_id": diff["rows_matched"],
         "fast_rtf_cpu": fast_run["rtf_cpu"],
         "open3d_rtf_cpu": o3d_run["rtf_cpu"],
         "rows_open3d": diff["rows_a"],
