@@ -113,6 +113,8 @@ class ArucoConfig:
     min_side_px: float = 0.0
     max_skew_deg: float = 90.0
     detect_inverted: bool = False  # OpenCV detectInvertedMarker
+    # OpenCV's default 3 px loses markers whose quiet zone reaches the image edge (seen in the simulator, 0.5 m)
+    min_distance_to_border: int = 1
 
     def __post_init__(self) -> None:
         dictionary_id(self.dictionary)
@@ -254,7 +256,8 @@ def _fit_line(pts: np.ndarray) -> np.ndarray | None:
         if len(pts) < 3:
             return None
         mu = pts.mean(axis=0)
-        normal = np.linalg.svd(pts - mu)[2][1]
+        d = pts - mu
+        normal = np.linalg.eigh(d.T @ d)[1][:, 0]  # the scatter's least direction: the line's normal
         res = (pts - mu) @ normal
         scale = 1.4826 * np.median(np.abs(res))
         keep = np.abs(res) <= 3.0 * scale + 1e-12
@@ -329,6 +332,7 @@ class ArucoDetector:
         params.cornerRefinementMaxIterations = int(config.subpix_max_iterations)
         params.cornerRefinementMinAccuracy = float(config.subpix_min_accuracy)
         params.detectInvertedMarker = bool(config.detect_inverted)
+        params.minDistanceToBorder = int(config.min_distance_to_border)
         self._detector = cv2.aruco.ArucoDetector(get_dictionary(config.dictionary), params)
         self._bits = marker_bits(config.dictionary) + 2
         self._object_points = (
@@ -357,11 +361,12 @@ class ArucoDetector:
         if ids is None or len(ids) == 0:
             return []
         out = []
+        g = gray.astype(np.float32) if self.config.edge_refinement else gray
         for c, mid in sorted(zip(corners_list, ids.reshape(-1)), key=lambda p: int(p[1])):
             corners = np.asarray(c, dtype=np.float64).reshape(4, 2)
             if self.config.edge_refinement:
                 for _ in range(self.config.edge_iterations):
-                    corners = refine_corners_by_edges(gray, corners, self._bits, cam)
+                    corners = refine_corners_by_edges(g, corners, self._bits, cam)
             _, min_side, skew = quad_shape(corners)
             if min_side < self.config.min_side_px or skew > self.config.max_skew_deg:
                 continue
