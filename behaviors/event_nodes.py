@@ -49,7 +49,8 @@ def event_outputs(node: EventFeatures, out: str | Path) -> dict | None:
     if node.module is None:
         return None
     m = node.module.metrics()
-    files = node.module.write_overlay(Path(out) / "event_camera")
+    files = node.module.write_tracks(Path(out) / "event_camera")
+    files += node.module.write_overlay(Path(out) / "event_camera")
     m["overlay"] = [str(p.relative_to(out)) for p in files]
     sensor = getattr(node.source, "davis", None)
     if sensor is not None and hasattr(sensor, "stats"):

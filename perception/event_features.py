@@ -37,9 +37,15 @@ class EventFeaturesError(ValueError):
 class EventFeaturesConfig:
     preset: str = "default"  # tracker.config preset
     # dotted tracker keys -> values, applied after the preset. The simulated rooms are flat-shaded: Shi-Tomasi's
-    # relative threshold then also picks points on straight edges, which slide along the edge; the eigenvalue-ratio
-    # test keeps corners only (measured on a recorded drive: age_5 0.47 -> 0.64, te_5 1.69 -> 1.34 px)
-    overrides: tuple[tuple[str, Any], ...] = (("detection.min_eigen_ratio", 0.2),)
+    # relative threshold then also picks points on straight edges, which slide along the edge, and the eigenvalue-
+    # ratio test keeps corners only; low-contrast corners (the floor's checker) get few events per bin, and a feature
+    # may go 10 event frames without enough data points. Measured on the default world's mission with the event
+    # camera (seed 0): preset alone te_5 1.69 px / age_5 0.47 on a scripted drive; eigen ratio: te_5 0.87 px /
+    # age_5 0.38 on the mission; + 10 starved frames: te_5 1.27 px / age_5 0.61.
+    overrides: tuple[tuple[str, Any], ...] = (
+        ("detection.min_eigen_ratio", 0.2),
+        ("tracking.max_starved_frames", 10),
+    )
     gt_step: float = 0.005  # s between ground-truth samples (taken at the DAVIS's rendered samples)
     depth_window: int = 3  # px: half size of the window around a corner whose rendered depth is looked at
     max_depth_step: float = 0.05  # relative depth jump between neighbouring pixels that makes a depth edge
@@ -419,6 +425,17 @@ class EventFeatureTracker:
                 out["inliers_5"] = float(res.inliers[res._k(5)])
                 out["expected_age"] = s.get("expected_age")
         return {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in out.items()}
+
+    def write_tracks(self, folder: str | Path) -> list[Path]:
+        """``tracks.txt`` and ``gt_tracks.txt`` (id t x y, the layout of ``eventbot-track eval``)."""
+        from tracker.tracks import write_tracks
+
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        out = [folder / "tracks.txt", folder / "gt_tracks.txt"]
+        write_tracks(out[0], self.tracks)
+        write_tracks(out[1], self.gt_tracks)
+        return out
 
     # ---------------------------------------------------------------------------------------------- overlay
     def _keep_overlay(self, packet) -> None:

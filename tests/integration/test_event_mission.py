@@ -24,6 +24,9 @@ def test_event_camera_mission_tracks_features_that_match_the_reprojection_gt(tmp
     assert e["sensor"]["max_motion_px"] <= 1.2
     assert e["sensor"]["aps_frames"] == pytest.approx(20 * s["sim_time_s"], abs=2)
     assert (out / "event_camera" / "event_tracks.mp4").stat().st_size > 0
+    tracks = (out / "event_camera" / "tracks.txt").read_text().splitlines()
+    gt = (out / "event_camera" / "gt_tracks.txt").read_text().splitlines()
+    assert len(tracks) > 100 and len(gt) > 100
     assert len(list((out / "event_camera").glob("*.png"))) >= 2
     assert "Event_Features" in (out / "tree.txt").read_text(encoding="utf-8")
     assert json.loads((out / "config.json").read_text())["event_camera"] is True
