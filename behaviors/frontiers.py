@@ -143,9 +143,12 @@ def find_frontiers(
 # --- camera coverage: which surfaces has the camera looked at? ------------------------------------------------
 @dataclass(frozen=True)
 class CoverageConfig:
-    # m: a surface farther than this from the camera is not "seen" (at 640x480 a 0.15 m marker is ~21 px there)
-    max_range: float = 3.0
-    max_incidence: float = np.radians(65.0)  # rad, grazing views do not count
+    # m: a surface farther than this (divided by the cosine of the incidence) is not "seen"; at 640x480 a 0.15 m
+    # marker 2.5 m away spans 25 px (3.5 px per bit of a 5x5 ARUCO_ORIGINAL code with its border)
+    max_range: float = 2.5
+    max_incidence: float = np.radians(60.0)  # rad, grazing views do not count
+    min_clearance: float = 0.35  # m from any obstacle for a viewpoint (the robot turns there and looks)
+    min_view_distance: float = 0.6  # m, viewpoint to surface
     rays: int = 120  # rays across the horizontal field of view
     min_cluster: float = 0.2  # m of unseen surface worth a visit
     view_distances: tuple[float, ...] = (1.0, 1.4, 0.8, 1.8)  # m, viewpoint distances tried, in order
@@ -181,7 +184,9 @@ def _mark_view(occ, free, viewed, r0, c0, yaw, hfov, max_cells, n_rays, cos_max)
                             nr += i
                             nc += j
                 norm = np.hypot(nr, nc)
-                if norm > 0 and -(nr * dr + nc * dc) / norm >= cos_max:
+                cos_inc = -(nr * dr + nc * dc) / norm if norm > 0 else 0.0
+                # seen: not too oblique, and the foreshortened marker no smaller than face-on at max range
+                if cos_inc >= cos_max and s <= max_cells * cos_inc:
                     for i in range(-1, 2):
                         for j in range(-1, 2):
                             rr, cc = r + i, c + j
@@ -260,6 +265,8 @@ def inspection_targets(
         return []
     dist = bfs_distance(navigable, start[0], start[1])
     reached_free = ndimage.binary_dilation(dist >= 0, iterations=int(np.ceil(0.35 / resolution))) & free
+    clearance = ndimage.distance_transform_edt(~occupied) * resolution if occupied.any() else np.inf
+    standable = (dist >= 0) & (clearance >= cfg.min_clearance)
     surface = (
         occupied & ~coverage.viewed & ndimage.binary_dilation(reached_free, structure=np.ones((3, 3), bool))
     )
@@ -288,10 +295,12 @@ def inspection_targets(
             vrc = np.floor((v - p) / resolution).astype(int)[::-1] + centre
             if not (0 <= vrc[0] < navigable.shape[0] and 0 <= vrc[1] < navigable.shape[1]):
                 continue
-            snap = nearest_passable(dist >= 0, vrc, max_cells=int(0.3 / resolution))
+            snap = nearest_passable(standable, vrc, max_cells=int(0.3 / resolution))
             if snap is None or not line_of_sight(occupied, snap[0], snap[1], int(centre[0]), int(centre[1])):
                 continue
             vp = cell_to_world(np.array([snap]))[0]
+            if np.hypot(*(vp - p)) < cfg.min_view_distance:
+                continue
             yaw = float(np.arctan2(p[1] - vp[1], p[0] - vp[0]))
             out.append(
                 InspectionTarget(

@@ -6,6 +6,7 @@ the blackboard's ``stuck`` flag (and fail) when blocked or without progress, whi
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -280,6 +281,10 @@ class InspectSurfaces(_Node):
         super().__init__(name)
         self.planner = planner or PlannerConfig()
         self.controller = controller or ControllerConfig()
+        # a viewpoint need not be reached to the centimetre: 12 cm and 8 deg will do
+        self._look = dataclasses.replace(
+            self.controller, goal_tolerance=0.12, heading_tolerance=np.radians(8.0)
+        )
         self.nav = nav or NavConfig()
         self.dwell = dwell  # s at most standing at a viewpoint waiting for an image captured there
         self.recheck = recheck
@@ -319,7 +324,7 @@ class InspectSurfaces(_Node):
                 self._give_up_target()
                 continue
             self.drv.reset(self.now())
-            self.drv.follower = PathFollower(path.points, self.controller, goal_yaw=float(tg.viewpoint[2]))
+            self.drv.follower = PathFollower(path.points, self._look, goal_yaw=float(tg.viewpoint[2]))
             self.drv.planned_t = self.now()
             self.bb.path = path.points
             self.bb.goal_view = tg.viewpoint

@@ -110,7 +110,9 @@ class DetectionConfig:
         3.0  # m, farther detections are not used for the estimate (pose error grows with d^2)
     )
     max_reprojection_error: float = 2.0  # px
-    min_detections: int = 3  # detections before the marker counts as known
+    # detections before the marker counts as known: one, so that a glimpse (a 1.7 Hz camera passing by) starts
+    # the approach, whose closer views then refine the estimate
+    min_detections: int = 1
     outlier_distance: float = 0.15  # m from the median: rejected
 
 
@@ -145,8 +147,10 @@ class MarkerEstimator:
         P = np.array([o.position for o in self.observations])
         N = np.array([o.normal for o in self.observations])
         d = np.array([o.distance for o in self.observations])
-        med = np.median(P, axis=0)
-        ok = np.linalg.norm(P - med, axis=1) <= self.config.outlier_distance
+        ok = np.ones(len(P), dtype=bool)
+        if len(P) >= 3:  # a median needs three to reject anything
+            med = np.median(P, axis=0)
+            ok = np.linalg.norm(P - med, axis=1) <= self.config.outlier_distance
         if ok.sum() < self.config.min_detections:
             return None
         w = 1.0 / np.maximum(d[ok], 0.3) ** 2

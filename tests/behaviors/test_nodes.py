@@ -11,6 +11,7 @@ from behaviors.nodes import (
     ComputeStandoffGoal,
     Confirm,
     DetectAruco,
+    DetectionConfig,
     MarkerEstimate,
     MarkerKnown,
     SensorsToBlackboard,
@@ -84,7 +85,7 @@ def test_detect_aruco_estimates_world_position_after_min_detections():
     T_cm[:3, 3] = [0.0, 0.0, 1.5]  # 1.5 m straight ahead of the camera
     other = FakeDetection(3, T_cm.copy())
     d = setup(
-        DetectAruco("d", target_id=7),
+        DetectAruco("d", target_id=7, config=DetectionConfig(min_detections=3)),
         robot=ScriptedRobot(),
         slam=slam,
         detector=ListDetector([FakeDetection(7, T_cm), other]),
