@@ -19,7 +19,6 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from sim.event_camera import EventCamera, EventCameraConfig
 from sim.sensors import Camera, CameraConfig
@@ -111,10 +110,19 @@ class DavisReading:
 
 
 def _interpolate(Ta: np.ndarray, Tb: np.ndarray, f: float) -> np.ndarray:
-    """Pose a fraction f of the way from Ta to Tb (linear translation, rotation along the geodesic)."""
-    rv = Rotation.from_matrix(Ta[:3, :3].T @ Tb[:3, :3]).as_rotvec()
+    """Pose a fraction f of the way from Ta to Tb (linear translation, rotation along the geodesic: Rodrigues)."""
+    R = Ta[:3, :3].T @ Tb[:3, :3]
+    w = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])  # sin(angle) * axis
+    s, c = float(np.linalg.norm(w)), 0.5 * (float(np.trace(R)) - 1.0)
+    angle = math.atan2(s, c)
     T = np.eye(4)
-    T[:3, :3] = Ta[:3, :3] @ Rotation.from_rotvec(f * rv).as_matrix()
+    if s > 1e-12:
+        k = w / s
+        K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+        a = f * angle
+        T[:3, :3] = Ta[:3, :3] @ (np.eye(3) + math.sin(a) * K + (1.0 - math.cos(a)) * (K @ K))
+    else:
+        T[:3, :3] = Ta[:3, :3]
     T[:3, 3] = (1.0 - f) * Ta[:3, 3] + f * Tb[:3, 3]
     return T
 

@@ -104,3 +104,23 @@ def test_bad_davis_config_is_a_clear_error():
         DavisConfig(width=0)
     with pytest.raises(DavisError, match="aps_rate_hz"):
         DavisConfig(aps_rate_hz=-1.0)
+
+
+def test_pose_interpolation_follows_the_rotation_geodesic():
+    from scipy.spatial.transform import Slerp
+
+    from sim.davis import _interpolate
+
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        Ra = Rotation.random(random_state=rng)
+        Rb = Ra * Rotation.from_rotvec(rng.normal(0.0, 0.5, 3))
+        Ta, Tb = np.eye(4), np.eye(4)
+        Ta[:3, :3], Tb[:3, :3] = Ra.as_matrix(), Rb.as_matrix()
+        Ta[:3, 3], Tb[:3, 3] = rng.normal(size=3), rng.normal(size=3)
+        f = rng.uniform()
+        T = _interpolate(Ta, Tb, f)
+        ref = Slerp([0.0, 1.0], Rotation.concatenate([Ra, Rb]))(f).as_matrix()
+        np.testing.assert_allclose(T[:3, :3], ref, atol=1e-12)
+        np.testing.assert_allclose(T[:3, 3], (1 - f) * Ta[:3, 3] + f * Tb[:3, 3], atol=1e-12)
+    np.testing.assert_allclose(_interpolate(Ta, Ta, 0.5), Ta, atol=1e-12)
