@@ -106,9 +106,8 @@ class SensorsToBlackboard(_Node):
 # --- Detect_ArUco -----------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class DetectionConfig:
-    max_distance: float = (
-        3.0  # m, farther detections are not used for the estimate (pose error grows with d^2)
-    )
+    # m, farther detections are not used (pose error grows with d^2; the 1/d^2 weights favour the close ones)
+    max_distance: float = 4.0
     max_reprojection_error: float = 2.0  # px
     # detections before the marker counts as known: one, so that a glimpse (a 1.7 Hz camera passing by) starts
     # the approach, whose closer views then refine the estimate
