@@ -16,7 +16,8 @@ import numpy as np
 from tracker.binning import Binner, EventFrame
 from tracker.config import TrackerConfig
 from tracker.detection import detect_features
-from tracker.registration import Feature, FeatureBank, apply_batch, get_bank_backend
+from tracker.fast import move_and_discard
+from tracker.registration import Feature, FeatureBank, get_bank_backend
 
 
 class FrameLike(Protocol):
@@ -222,30 +223,14 @@ class Tracker:
         # §3.4: discard features without enough data points (after max_starved_frames), moved too far, or too
         # close to the border; the others move with their registration (the identity where it failed)
         tc = cfg.tracking
-        ok = reg.ok
-        bank.starved = np.where(ok, 0, bank.starved + 1)
-        c = apply_batch(reg.T, bank.centers)
         m = tc.edge_distance if tc.edge_distance > 0 else cfg.detection.half + tc.border_margin
-        w, h = self.sensor_size
-        cx, cy = c[:, 0], c[:, 1]
-        drop = (cx < m) | (cx > w - 1 - m) | (cy < m) | (cy > h - 1 - m)  # outside, for now
-        if tc.max_step > 0:
-            too_far = np.hypot(cx - bank.centers[:, 0], cy - bank.centers[:, 1]) > tc.max_step
-            drop |= too_far
-        if not ok.all():
-            starved_out = ~ok & (bank.starved > tc.max_starved_frames)
-            drop &= ok
-            drop |= starved_out
-        if drop.any():
-            n_starved = int((drop & ~ok).sum())
-            n_step = int((drop & ok & too_far).sum()) if tc.max_step > 0 else 0
-            self.stats.dropped["data_points"] += n_starved
+        n_data, n_step, n_border = move_and_discard(
+            reg, bank, m, self.sensor_size, tc.max_step, tc.max_starved_frames
+        )
+        if n_data or n_step or n_border:
+            self.stats.dropped["data_points"] += n_data
             self.stats.dropped["step"] += n_step
-            self.stats.dropped["border"] += int(drop.sum()) - n_starved - n_step
-        bank.centers = c
-        bank.A = reg.T @ bank.A
-        if drop.any():
-            bank.keep(~drop)
+            self.stats.dropped["border"] += n_border
         self._emit(ef.t, bank.ids, bank.centers)
         if not self._need_init and len(bank) < cfg.reinit.min_fraction * self._n_init:
             # §3.4: too few features left: reinitialise on the frame closest to this event frame
