@@ -39,9 +39,9 @@ class EventFeaturesConfig:
     # dotted tracker keys -> values, applied after the preset. The simulated rooms are flat-shaded: Shi-Tomasi's
     # relative threshold then also picks points on straight edges, which slide along the edge, and the eigenvalue-
     # ratio test keeps corners only; low-contrast corners (the floor's checker) get few events per bin, and a feature
-    # may go 10 event frames without enough data points. Measured on the default world's mission with the event
-    # camera (seed 0): preset alone te_5 1.69 px / age_5 0.47 on a scripted drive; eigen ratio: te_5 0.87 px /
-    # age_5 0.38 on the mission; + 10 starved frames: te_5 1.27 px / age_5 0.61.
+    # may go 10 event frames without enough data points. Measured on the default world's mission (seed 0, 35 s,
+    # docs/event_camera.md): preset "default" te_5 1.49 px / age_5 0.26; + eigen ratio 0.87 / 0.37; + 10 starved
+    # frames 1.29 / 0.60.
     overrides: tuple[tuple[str, Any], ...] = (
         ("detection.min_eigen_ratio", 0.2),
         ("tracking.max_starved_frames", 10),
