@@ -13,8 +13,12 @@ the data points are the source, the model points the target; correspondences at 
 distance; fitness = matched / data points, rmse over the matched ones; each iteration estimates an update from the
 current correspondences, re-matches, and stops when both fitness and rmse change by less than their relative
 criteria, or after ``max_iterations``. In rigid mode the update is open3d's (Umeyama without scale, in the plane: the
-orthogonal fit, a reflection when the cross-covariance has a negative determinant; a reflected result is rejected
-as mirrored, as for open3d); in translation mode it is the mean offset.
+orthogonal fit, a reflection when the cross-covariance has a clearly negative determinant; a reflected result is
+rejected as mirrored, as for open3d); in translation mode it is the mean offset. When the cross-covariance is
+singular (all matched model points on one line) a rotation and a reflection fit equally well and open3d returns
+either, depending on rounding; this backend takes the rotation. Two shortcuts leave the result unchanged: the
+data-point filter's nearest model points are the first correspondences (the ICP starts at the identity), and when an
+iteration keeps every correspondence the next update would be the identity, so that last pass is not run.
 """
 
 from __future__ import annotations
