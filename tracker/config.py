@@ -171,7 +171,7 @@ def _default() -> TrackerConfig:
         detection=replace(base.detection, subpixel_edges=True, subpixel_corners=True),
         tracking=replace(base.tracking, max_starved_frames=3, max_step=4.0, edge_distance=2.0),
         icp=replace(base.icp, transform="translation"),
-        backend="numpy",
+        backend="fast",
         reinit=replace(base.reinit, keep_tracks=True, frame="next"),
     )
 
