@@ -337,7 +337,12 @@ class EventFeatureTracker:
     def _advance_ground_truth(self, t_now: float) -> None:
         """Project the live gt points at the new pose samples (at least gt_step apart)."""
         step = self.config.gt_step
-        for t, T in zip(self._poses_t, self._poses):
+        fresh = []
+        for t, T in zip(reversed(self._poses_t), reversed(self._poses)):
+            if t <= self._gt_t:
+                break
+            fresh.append((t, T))
+        for t, T in reversed(fresh):
             if t < self._gt_t + step - 1e-9 or t > t_now:
                 continue
             self._gt_t = t
@@ -422,7 +427,7 @@ class EventFeatureTracker:
                 out.update(
                     {k: s[k] for k in s if k in ("te_5", "age_5", "age_5_abs_s", "n_matched", "n_estimated")}
                 )
-                out["inliers_5"] = float(res.inliers[res._k(5)])
+                out["inliers_5"] = float(res.inliers[int(np.flatnonzero(np.isclose(res.thresholds, 5))[0])])
                 out["expected_age"] = s.get("expected_age")
         return {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in out.items()}
 
