@@ -177,6 +177,9 @@ class EventFeatureTracker:
         self.gt_ended = {"left_image": 0, "hidden": 0}
         self.live = LiveTracks(0.0, np.zeros(0, np.int64), np.zeros((0, 2)), 0, 0)
         self.processing_s = 0.0  # wall time in Tracker.step
+        self.processing_cpu_s = (
+            0.0  # CPU time of the process in Tracker.step (a shared machine inflates the wall)
+        )
         self.gt_s = 0.0  # wall time of the ground-truth bookkeeping (evaluation only)
         self.sim_span_s = 0.0  # sim time covered by the packets processed
         self.events = 0
@@ -194,9 +197,10 @@ class EventFeatureTracker:
             self.frames.add(_Frame(float(packet.t), packet.aps_frame, packet.depth, packet.T_world_cam))
         self._add_poses(packet.pose_times, packet.poses)
         self.gt_s += time.perf_counter() - t0
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.process_time()
         results = self.tracker.step(packet.events)
         self.processing_s += time.perf_counter() - t1
+        self.processing_cpu_s += time.process_time() - c1
         self.events += int(packet.events.size)
         self.packets += 1
         self.sim_span_s += float(getattr(packet, "t_events", packet.t) - packet.t_start)
@@ -401,6 +405,7 @@ class EventFeatureTracker:
             "packets": self.packets,
             "sim_time_of_events_s": round(self.sim_span_s, 4),
             "processing_time_s": round(self.processing_s, 4),
+            "processing_cpu_s": round(self.processing_cpu_s, 4),
             "ground_truth_time_s": round(self.gt_s, 4),
             "events_per_second": self.events / self.processing_s if self.processing_s > 0 else None,
             "event_rate_hz": self.events / self.sim_span_s if self.sim_span_s > 0 else None,
