@@ -7,10 +7,10 @@ the marker lands anywhere in the middle half of the image. ``perception.aruco.Ar
 Per cell: detection rate, position error (% of the distance), rotation error (degrees), flips (the chosen IPPE
 solution is more than 5 degrees further from the truth than the other one). Two modes: single frames (the detector's
 memory reset before each frame), and sequences (for each angle the camera backs away from 0.5 m to 4 m in 10 cm steps
-at 30 Hz, memory kept). The main sweep uses the camera's 3 x 3 supersampling (pixels integrate light, as a sensor's
-do); a second sweep at one sample per pixel (the camera's default) shows what aliased edges cost. Detection time per
-frame (OpenCV on one thread): CPU time of the calling thread and wall-clock time, per frame the median of 25 calls,
-on ten frames.
+at 30 Hz, the marker about (80, 40) px off the image centre, memory kept). The main sweep uses the camera's 3 x 3
+supersampling (pixels integrate light, as a sensor's do); a second sweep at one sample per pixel (the camera's
+default) shows what aliased edges cost. Detection time per frame (OpenCV on one thread): CPU time of the calling
+thread and wall-clock time, per frame the median of 25 calls, on ten frames.
 
     .venv/bin/python benchmarks/aruco_accuracy.py [--out out/aruco_accuracy] [--samples 3] [--supersample 3]
 
@@ -114,7 +114,8 @@ def sweep(world: World, det: ArucoDetector, samples: int, seed: int):
         det.reset()
         rows = []
         for i, dist in enumerate(np.arange(0.5, 4.0001, 0.1)):
-            T_wc = camera_pose(T_wm, float(dist), ang, centre)
+            # the marker about 80 px and 40 px off the image centre: not the symmetric square-on case
+            T_wc = camera_pose(T_wm, float(dist), ang, centre + (80.0 * right + 40.0 * up) / f * dist)
             rows.append(measure(det, *frame(T_wc), i / 30.0) | {"dist": float(dist)})
         seq[ang] = rows
     return cells, seq
