@@ -78,6 +78,12 @@ def marker_texture(dictionary: str, marker_id: int, side: float, quiet_zone: flo
     return img, q
 
 
+def texture_half_width(img, q: int, side: float) -> float:
+    """Half the width in m of a quad carrying ``img`` so that its black square (``img`` minus the ``q``-pixel quiet
+    zone) is exactly ``side`` wide, whatever rounding the quiet zone took."""
+    return side / 2 * img.shape[0] / (img.shape[0] - 2 * q)
+
+
 # A unit quad in the marker frame (x right, y up, z out of the face), counter-clockwise seen from +z.
 # Image row 0 (the top of the printed marker) is at v = 1: pybullet flips images on load like OpenGL.
 _QUAD_OBJ = """# textured unit quad, marker frame
@@ -104,10 +110,10 @@ def write_marker_assets(directory: Path, dictionary: str, marker_id: int, side: 
     obj = directory / "marker_quad.obj"
     if not obj.exists():
         obj.write_text(_QUAD_OBJ)
-    img, _ = marker_texture(dictionary, marker_id, side, quiet_zone)
+    img, q = marker_texture(dictionary, marker_id, side, quiet_zone)
     png = directory / f"{dictionary}_{marker_id}_{side:.4f}_{quiet_zone:.4f}.png"
     cv2.imwrite(str(png), cv2.cvtColor(img, cv2.COLOR_GRAY2RGB))
-    return obj, png, side / 2 + quiet_zone
+    return obj, png, texture_half_width(img, q, side)
 
 
 def marker_corners(T_world_marker: np.ndarray, side: float) -> np.ndarray:

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from sim.markers import marker_texture
+from sim.markers import marker_texture, texture_half_width
 from sim.world_spec import FLOOR_COLORS, FLOOR_TILE, WorldSpec, marker_pose
 
 LIGHT = np.array([0.4, 0.25, 0.88]) / np.linalg.norm([0.4, 0.25, 0.88])  # walls facing different ways differ
@@ -145,11 +145,11 @@ def scene_from_spec(spec: WorldSpec, floor_tile: float = FLOOR_TILE) -> Scene:
             box.color,
         )
         for m in box.markers:
-            img, _ = marker_texture(m.dictionary, m.id, m.side, m.quiet_zone)
+            img, q = marker_texture(m.dictionary, m.id, m.side, m.quiet_zone)
             tex = len(b.textures)
             b.textures.append(img)
             T = marker_pose(box, m)
-            h = m.side / 2 + m.quiet_zone
+            h = texture_half_width(img, q, m.side)
             corners = [
                 T[:3, :3] @ np.array([x, y, 0.0]) + T[:3, 3] for x, y in ((-h, -h), (h, -h), (h, h), (-h, h))
             ]
