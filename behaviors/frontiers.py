@@ -91,11 +91,13 @@ def find_frontiers(
     resolution: float,
     config: FrontierConfig | None = None,
     blacklist: list | None = None,
+    goal_mask: np.ndarray | None = None,
 ) -> list[Frontier]:
     """Frontiers reachable from ``robot_rc``, cheapest first.
 
     ``free``/``unknown`` are the map's cell classes, ``navigable`` the free cells outside the inflated
-    obstacles, ``cell_to_world`` maps N x 2 (row, col) to N x 2 world points."""
+    obstacles, ``cell_to_world`` maps N x 2 (row, col) to N x 2 world points. ``goal_mask``: cells preferred
+    as goals (more clearance than the search needs); a frontier without such a cell keeps a reached one."""
     cfg = config or FrontierConfig()
     if free.shape != unknown.shape or free.shape != navigable.shape:
         raise ValueError(
@@ -125,6 +127,8 @@ def find_frontiers(
         centroid_rc = np.argwhere(mine).mean(axis=0) + [r0, c0]
         # reached free cells touching this frontier
         ring = ndimage.binary_dilation(mine, structure=np.ones((3, 3), bool)) & reached[r0:r1, c0:c1]
+        if goal_mask is not None and (ring & goal_mask[r0:r1, c0:c1]).any():
+            ring &= goal_mask[r0:r1, c0:c1]
         cand = np.argwhere(ring) + [r0, c0]
         if len(cand) == 0:
             continue

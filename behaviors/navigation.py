@@ -191,7 +191,7 @@ class ExploreFrontiers(_Node):
     def _choose(self, pose) -> bool:
         grid = self.bb.grid
         cost = cost_grid(grid, self.planner)
-        navigable = navigable_mask(grid, self.planner)
+        navigable = navigable_mask(grid, self.planner, margin=0.0)
         fr = find_frontiers(
             grid.free(),
             grid.unknown(),
@@ -201,6 +201,7 @@ class ExploreFrontiers(_Node):
             grid.resolution,
             self.frontier,
             self.blacklist,
+            goal_mask=navigable_mask(grid, self.planner),
         )
         if self.target is not None and fr:
             # keep the current target while its frontier still exists and is not much worse (no dithering)
@@ -307,7 +308,7 @@ class InspectSurfaces(_Node):
     def _choose(self, pose) -> bool:
         grid, cov = self.bb.grid, self.bb.coverage
         cost = cost_grid(grid, self.planner)
-        navigable = navigable_mask(grid, self.planner)
+        navigable = navigable_mask(grid, self.planner, margin=0.0)
         targets = inspection_targets(
             grid.occupied(),
             grid.free(),

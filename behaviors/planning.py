@@ -35,8 +35,8 @@ class PlannerConfig:
     unknown_cost: float = 6.0  # per-cell cost of unknown space (allowed, discouraged)
     escape_radius: float = 0.3  # m, around the start lethal cells are passable (the robot may sit inside)
     goal_snap: float = 0.5  # m, a goal in a lethal cell moves to the nearest passable cell within this
-    # m beyond the robot radius: cells at least this clear count as navigable for frontier / viewpoint searches
-    # (the full inflation radius would close 0.9 m doorways once the wall cells are a little noisy)
+    # m beyond the robot radius: cells at least this clear are preferred as frontier goals (the searches
+    # themselves run over all collision-free cells, so that a robot in a tight pocket still finds its way out)
     navigable_margin: float = 0.04
 
 
@@ -57,10 +57,13 @@ def cost_grid(grid: OccupancyGrid, config: PlannerConfig | None = None) -> np.nd
     return cost
 
 
-def navigable_mask(grid: OccupancyGrid, config: PlannerConfig | None = None) -> np.ndarray:
-    """Known free cells farther than robot radius + margin from every obstacle."""
+def navigable_mask(
+    grid: OccupancyGrid, config: PlannerConfig | None = None, margin: float | None = None
+) -> np.ndarray:
+    """Known free cells farther than robot radius + margin (default ``navigable_margin``) from every obstacle."""
     cfg = config or PlannerConfig()
-    return grid.free() & (grid.obstacle_distance() > cfg.robot_radius + cfg.navigable_margin)
+    m = cfg.navigable_margin if margin is None else margin
+    return grid.free() & (grid.obstacle_distance() > cfg.robot_radius + m)
 
 
 @numba.njit(cache=True)

@@ -82,13 +82,23 @@ def _kabsch_2d(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
     return T
 
 
-def _point_to_line_step(src: np.ndarray, dst: np.ndarray, normals: np.ndarray) -> np.ndarray:
-    """Linearised least squares for (dx, dy, dtheta) minimising sum (n . (R p + t - q))^2."""
+def _point_to_line_step(
+    src: np.ndarray, dst: np.ndarray, normals: np.ndarray, prior: tuple[float, np.ndarray] | None = None
+) -> np.ndarray:
+    """Linearised least squares for (dx, dy, dtheta) minimising sum (n . (R p + t - q))^2.
+
+    With ``prior`` = (weight, e): plus weight * |delta + e|^2, a pull of the pose towards a prediction that lies
+    at -e from the current estimate (coordinates centred on the robot, so delta is the pose change itself)."""
     a = normals[:, 1] * src[:, 0] - normals[:, 0] * src[:, 1]  # d/dtheta of n . (R p) at theta = 0
     J = np.stack([normals[:, 0], normals[:, 1], a], axis=1)
     r = np.einsum("ij,ij->i", normals, dst - src)
     H = J.T @ J + 1e-9 * np.eye(3)
-    dx, dy, th = np.linalg.solve(H, J.T @ r)
+    g = J.T @ r
+    if prior is not None:
+        w, e = prior
+        H = H + w * np.eye(3)
+        g = g - w * np.asarray(e)
+    dx, dy, th = np.linalg.solve(H, g)
     c, s = np.cos(th), np.sin(th)
     return np.array([[c, -s, dx], [s, c, dy], [0.0, 0.0, 1.0]])
 
@@ -113,11 +123,14 @@ def icp_2d(
     max_iterations: int = 30,
     tolerance: float = 1e-5,
     target_normals: np.ndarray | None = None,
+    prior_weight: float = 0.0,
 ) -> IcpResult:
     """ICP of N x 2 ``source`` onto ``target``; the gate shrinks from max to min correspondence.
 
     Point-to-point (Kabsch step) by default; point-to-line when ``target_normals`` are given (Censi's PL-ICP
-    metric, much less biased on sparse wall samples)."""
+    metric, much less biased on sparse wall samples). ``prior_weight`` > 0 (point-to-line only) keeps the pose
+    near ``init`` where the scan does not constrain it (a corridor along its axis): the weight is
+    (lidar noise / prior standard deviation)^2 per unit of the summed squared residuals."""
     T = np.eye(3) if init is None else np.asarray(init, dtype=np.float64).copy()
     src = np.asarray(source, dtype=np.float64)
     if src.ndim != 2 or src.shape[1] != 2 or len(src) < 3:
@@ -136,7 +149,15 @@ def icp_2d(
             rmse = float(np.sqrt(np.mean(d[ok] ** 2)))
         else:
             n = target_normals[idx[ok]]
-            dT = _point_to_line_step(moved[ok], target[idx[ok]], n)
+            c = T[:2, 2].copy()  # centre on the robot: the increment is then the pose change itself
+            prior = None
+            if prior_weight > 0 and init is not None:
+                e = np.array([c[0] - init[0, 2], c[1] - init[1, 2], 0.0])
+                e[2] = float(wrap_angle(np.arctan2(T[1, 0], T[0, 0]) - np.arctan2(init[1, 0], init[0, 0])))
+                prior = (prior_weight, e)
+            dl = _point_to_line_step(moved[ok] - c, target[idx[ok]] - c, n, prior)
+            dT = dl.copy()
+            dT[:2, 2] = dl[:2, 2] + c - dl[:2, :2] @ c  # back to map coordinates
             rmse = float(np.sqrt(np.mean(np.einsum("ij,ij->i", n, target[idx[ok]] - moved[ok]) ** 2)))
         T = dT @ T
         step = np.hypot(dT[0, 2], dT[1, 2]) + abs(np.arctan2(dT[1, 0], dT[0, 0]))
@@ -163,6 +184,10 @@ class SlamConfig:
     # "point_to_point" (Besl & McKay) or "point_to_line" (Censi 2008); point-to-point against 5 cm map samples
     # leaves ~0.5 deg of yaw noise per match, which the map then inherits, so point-to-line is the default
     metric: str = "point_to_line"
+    # odometry prior of the point-to-line solve, (lidar noise 0.01 m / prediction std)^2: the prediction (last
+    # correction + one scan of wheel odometry) is good to ~1.5 mm, and the prior holds the pose where the scan is
+    # degenerate (a corridor along its axis, where sampled walls otherwise pull it back to the keyframe). 0: off.
+    prior_weight: float = 50.0
     submap_radius: float = 9.0  # m, lidar range 8 m plus the motion between scans
     voxel: float = 0.05  # m, downsampling of the submap (grid resolution)
     max_correspondence: float = 0.3  # m, initial ICP gate (covers odometry error between scans)
@@ -296,6 +321,7 @@ class ScanMatchingSlam:
                 min_correspondence=c.min_correspondence,
                 max_iterations=c.max_iterations,
                 target_normals=self._normals,
+                prior_weight=c.prior_weight,
             )
             cand = se2_from_matrix(res.T)
             corr = se2_compose(se2_inverse(predicted), cand)  # 4. accept only plausible corrections

@@ -143,3 +143,23 @@ def test_errors():
         slam.add_odometry(0.5, (0, 0, 0))
     with pytest.raises(SlamError, match="metric"):
         ScanMatchingSlam(SlamConfig(metric="plane"))
+
+
+def test_odometry_prior_holds_the_pose_along_a_featureless_corridor():
+    global SEGMENTS
+    corridor = np.array([[-50.0, -0.8, 50.0, -0.8], [-50.0, 0.8, 50.0, 0.8]])
+    saved, SEGMENTS = SEGMENTS, corridor
+    try:
+        rng = np.random.default_rng(3)
+        slam = ScanMatchingSlam(SlamConfig(prior_weight=50.0), initial_pose=(0.0, 0.0, 0.0))
+        gt = np.zeros(3)
+        slam.add_odometry(0.0, gt)
+        for k in range(60):
+            gt = gt + [0.05, 0.0, 0.0]
+            t = 0.1 * (k + 1)
+            slam.add_odometry(t, gt)  # exact odometry: only the scan matching can spoil it
+            a, r = raycast(gt, noise=0.01, rng=rng)
+            slam.process_scan(t, a, r, 8.0, np.eye(4))
+        assert abs(slam.pose[0] - gt[0]) < 0.03 and abs(slam.pose[1]) < 0.01  # 3 m travelled
+    finally:
+        SEGMENTS = saved
