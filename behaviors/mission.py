@@ -425,6 +425,6 @@ def _write_overlays(folder: Path, detect, max_overlays: int) -> None:
         bgr = cv2.cvtColor(np.asarray(img.rgb), cv2.COLOR_RGB2BGR)
         size = getattr(getattr(detect.detector, "config", None), "marker_size", None)
         over = draw_detections(
-            bgr, dets, camera=cam, axis_length=(size or 0.1) * 0.75, note=f"t = {img.stamp:.2f} s"
+            bgr, dets, camera=cam, axis_length=(size or 0.1) * 0.5, note=f"t = {img.stamp:.2f} s"
         )
         cv2.imwrite(str(folder / f"detection_{i:04d}_t{img.stamp:07.2f}.png"), over)
