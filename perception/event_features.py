@@ -538,6 +538,16 @@ class EventFeatureTracker:
             1,
             cv2.LINE_AA,
         )
+        cv2.putText(
+            img,
+            "events on/off: red/blue  tracks: green  ground truth: yellow",
+            (6, img.shape[0] - 8),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.4,
+            (255, 255, 255),
+            1,
+            cv2.LINE_AA,
+        )
         return img
 
 
