@@ -24,6 +24,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from perception.event_overlay import EventOverlay
 from tracker.config import TrackerConfig, apply_overrides, preset
 from tracker.metrics import MetricsError, evaluate_tracks
 from tracker.pipeline import ArrayFrame, FrameResult, Tracker
@@ -138,17 +139,6 @@ class RecentFrames:
         return self._serve(next((f for f in self._frames if f.t > t), None))
 
 
-class _OverlayFrame(NamedTuple):
-    t: float
-    image: np.ndarray
-    ev_xy: np.ndarray
-    ev_p: np.ndarray
-    ids: np.ndarray
-    positions: np.ndarray
-    gt_ids: np.ndarray
-    gt_positions: np.ndarray
-
-
 class EventFeatureTracker:
     """The tracker fed online from DAVIS packets, with reprojection ground truth and metrics."""
 
@@ -184,9 +174,7 @@ class EventFeatureTracker:
         self.sim_span_s = 0.0  # sim time covered by the packets processed
         self.events = 0
         self.packets = 0
-        self._overlay: list[_OverlayFrame] = []
-        self._overlay_stride = 1
-        self._overlay_count = 0
+        self.overlay = EventOverlay(self.config.overlay_frames, self.config.overlay_events)
         self._ev_since_frame: list[np.ndarray] = []
 
     # ---------------------------------------------------------------------------------------------- online
@@ -455,100 +443,13 @@ class EventFeatureTracker:
             return
         ev = np.concatenate(self._ev_since_frame) if self._ev_since_frame else packet.events[:0]
         self._ev_since_frame = []
-        self._overlay_count += 1
-        if (self._overlay_count - 1) % self._overlay_stride:
-            return
-        if len(ev) > self.config.overlay_events:
-            ev = ev[np.linspace(0, len(ev) - 1, self.config.overlay_events).astype(int)]
         live = set(self.live.ids.tolist())
-        gt_ids = np.array(sorted(i for i in self._gt_latest if i in live), dtype=np.int64)
-        gt_pos = np.array([self._gt_latest[i] for i in gt_ids]).reshape(-1, 2)
-        self._overlay.append(
-            _OverlayFrame(
-                float(packet.t),
-                packet.aps_frame,
-                np.column_stack([ev["x"], ev["y"]]).astype(np.int32),
-                ev["p"].copy(),
-                self.live.ids.copy(),
-                self.live.positions.copy(),
-                gt_ids,
-                gt_pos,
-            )
-        )
-        if len(self._overlay) > self.config.overlay_frames:
-            self._overlay = self._overlay[::2]
-            self._overlay_stride *= 2
+        gt = [self._gt_latest[i] for i in sorted(self._gt_latest) if i in live]
+        self.overlay.add(packet.t, packet.aps_frame, ev, self.live.ids, self.live.positions, gt)
 
     def write_overlay(self, folder: str | Path, scale: int = 3, trail: int = 8) -> list[Path]:
         """Overlay video (events red/blue, tracks green with trails, ground truth yellow) and three stills."""
-        import cv2
-
-        folder = Path(folder)
-        folder.mkdir(parents=True, exist_ok=True)
-        frames = self._overlay
-        if not frames:
-            return []
-        imgs = [self._draw(i, scale, trail) for i in range(len(frames))]
-        h, w = imgs[0].shape[:2]
-        fps = max(1.0, 20.0 / self._overlay_stride)
-        path = folder / "event_tracks.mp4"
-        vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
-        written = []
-        video = vw.isOpened()
-        if video:
-            for im in imgs:
-                vw.write(im)
-            vw.release()
-            written.append(path)
-        stills = sorted({0, len(imgs) // 2, len(imgs) - 1}) if video else range(len(imgs))
-        for i in stills:
-            p = folder / f"event_tracks_{i:04d}_t{frames[i].t:07.2f}.png"
-            cv2.imwrite(str(p), imgs[i])
-            written.append(p)
-        return written
-
-    def _draw(self, i: int, scale: int, trail: int) -> np.ndarray:
-        import cv2
-
-        f = self._overlay[i]
-        img = cv2.cvtColor(f.image, cv2.COLOR_GRAY2BGR) // 2 + 64
-        if len(f.ev_xy):
-            img[f.ev_xy[:, 1], f.ev_xy[:, 0]] = np.where(f.ev_p[:, None] > 0, [60, 60, 255], [255, 120, 40])
-        img = cv2.resize(img, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
-
-        def px(p):
-            return (int(round((p[0] + 0.5) * scale - 0.5)), int(round((p[1] + 0.5) * scale - 0.5)))
-
-        hist = self._overlay[max(0, i - trail) : i + 1]
-        for fid, p in zip(f.ids, f.positions):
-            pts = [q.positions[k] for q in hist for k in np.flatnonzero(q.ids == fid)]
-            for a, b in zip(pts[:-1], pts[1:]):
-                cv2.line(img, px(a), px(b), (0, 200, 0), 1, cv2.LINE_AA)
-            cv2.circle(img, px(p), 2 * scale, (0, 230, 0), 1, cv2.LINE_AA)
-        for p in f.gt_positions:
-            c = px(p)
-            cv2.drawMarker(img, c, (0, 220, 255), cv2.MARKER_CROSS, 3 * scale, 1)
-        cv2.putText(
-            img,
-            f"t = {f.t:.2f} s  {len(f.ids)} features",
-            (6, 16),
-            cv2.FONT_HERSHEY_SIMPLEX,
-            0.45,
-            (255, 255, 255),
-            1,
-            cv2.LINE_AA,
-        )
-        cv2.putText(
-            img,
-            "events on/off: red/blue  tracks: green  ground truth: yellow",
-            (6, img.shape[0] - 8),
-            cv2.FONT_HERSHEY_SIMPLEX,
-            0.4,
-            (255, 255, 255),
-            1,
-            cv2.LINE_AA,
-        )
-        return img
+        return self.overlay.write(folder, scale, trail)
 
 
 __all__ = ["EventFeatureTracker", "EventFeaturesConfig", "EventFeaturesError", "LiveTracks", "RecentFrames"]

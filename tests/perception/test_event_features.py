@@ -199,3 +199,18 @@ def test_eigen_ratio_keeps_corners_and_drops_straight_edges():
     assert not on_edge(strict).any()
     for c in [(39.5, 59.5), (99.5, 59.5), (39.5, 119.5), (99.5, 119.5)]:
         assert np.min(np.hypot(*(strict - c).T)) < 1.0
+
+
+def test_overlay_keeps_frames_from_the_whole_run_when_full(tmp_path):
+    from perception.event_overlay import EventOverlay
+    from tracker.events import make_events
+
+    ov = EventOverlay(max_frames=4, max_events=10)
+    ev = make_events(np.arange(50) % W, np.arange(50) % H, np.linspace(0, 0.01, 50), np.ones(50))
+    for k in range(20):
+        ov.add(0.05 * k, _image(k), ev, [1, 2], [[50.0, 60.0], [70.0, 80.0]], [[50.5, 60.0]])
+    assert len(ov) <= 4 and ov.stride >= 4
+    assert ov.frames[0].t == 0.0 and ov.frames[-1].t >= 0.6
+    assert all(len(f.ev_xy) == 10 for f in ov.frames)
+    files = ov.write(tmp_path)
+    assert files and all(p.stat().st_size > 0 for p in files)
