@@ -7,6 +7,7 @@ Without a source the behaviour does nothing and stays RUNNING, so the tree is th
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 from py_trees.common import Status
@@ -56,4 +57,11 @@ def event_outputs(node: EventFeatures, out: str | Path) -> dict | None:
     if sensor is not None and hasattr(sensor, "stats"):
         m["sensor"] = sensor.stats()
     m["tracker_backend"] = node.module.tracker_config.backend
+    m["config"] = {
+        "event_features": dataclasses.asdict(node.module.config),
+        "tracker": node.module.tracker_config.to_dict(),
+    }
+    davis_cfg = getattr(node.source, "config", None)
+    if dataclasses.is_dataclass(davis_cfg):
+        m["config"]["davis"] = dataclasses.asdict(davis_cfg)
     return m

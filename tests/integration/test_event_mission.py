@@ -22,6 +22,7 @@ def test_event_camera_mission_tracks_features_that_match_the_reprojection_gt(tmp
     assert e["keeps_up"] is True and e["processing_time_s"] < e["sim_time_of_events_s"]
     assert e["sim_time_of_events_s"] == pytest.approx(s["sim_time_s"], abs=0.2)
     assert e["sensor"]["max_motion_px"] <= 1.2
+    assert e["config"]["davis"]["width"] == 240 and e["config"]["tracker"]["backend"] == e["tracker_backend"]
     assert e["sensor"]["aps_frames"] == pytest.approx(20 * s["sim_time_s"], abs=2)
     assert (out / "event_camera" / "event_tracks.mp4").stat().st_size > 0
     tracks = (out / "event_camera" / "tracks.txt").read_text().splitlines()
