@@ -12,6 +12,7 @@ Like :mod:`behaviors.mission`, this is a composition root: it imports :mod:`sim`
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 import time
 from collections.abc import Callable
@@ -21,6 +22,8 @@ from pathlib import Path
 import numpy as np
 
 from perception.recording import Frames, MessageSink, recording_detector_factory
+
+log = logging.getLogger(__name__)
 
 
 class BridgeError(ValueError):
@@ -224,10 +227,15 @@ class SimSession:
         return float(self.world.time)
 
     def command(self, v: float, w: float) -> bool:
-        """A velocity command from outside (``/cmd_vel``); ignored (False) while the mission drives."""
+        """A velocity command from outside (``/cmd_vel``); ignored (False) while the mission drives, and
+        rejected (False, with a logged warning; the last valid command stays) when not finite."""
         if self.cfg.mission:
             return False
-        self.cmd = (float(v), float(w))
+        v, w = float(v), float(w)
+        if not (math.isfinite(v) and math.isfinite(w)):
+            log.warning("/cmd_vel rejected: non-finite velocity (v=%r, w=%r); keeping %r", v, w, self.cmd)
+            return False
+        self.cmd = (v, w)
         self._t_cmd = self.time
         return True
 
@@ -396,7 +404,10 @@ def run_sim_node(
         def on_cmd(msg) -> None:
             received[0] += 1
             if not session.command(*twist_to_cmd(msg)):
-                node.get_logger().warning("/cmd_vel ignored: the mission drives the robot", once=True)
+                if cfg.mission:
+                    node.get_logger().warning("/cmd_vel ignored: the mission drives the robot", once=True)
+                else:
+                    node.get_logger().warning("/cmd_vel with a non-finite velocity rejected")
 
         node.create_subscription(Twist, "/cmd_vel", on_cmd, 10)
         c = session.camera_config
