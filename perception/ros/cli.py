@@ -18,6 +18,14 @@ def _size(text: str) -> tuple[int, int]:
     return w, h
 
 
+def _check_aruco(a: argparse.Namespace) -> None:
+    """The detector parameters given on the command line, validated as the node will use them."""
+    from perception.aruco import ArucoConfig
+
+    if a.dictionary is not None or a.marker_size is not None:
+        ArucoConfig(dictionary=a.dictionary or ArucoConfig.dictionary, marker_size=a.marker_size)
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="eventbot-ros", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -79,8 +87,6 @@ def main(argv=None) -> int:
         print(f"eventbot-ros: {INSTALL_HINT}", file=sys.stderr)
         return 1
     if a.command == "aruco":
-        from perception.ros.aruco_node import run_aruco_node
-
         names = {
             "marker_size": a.marker_size,
             "dictionary": a.dictionary,
@@ -88,9 +94,16 @@ def main(argv=None) -> int:
             "image_topic": a.image_topic,
             "camera_info_topic": a.camera_info_topic,
         }
-        return run_aruco_node(
-            a.name, ["eventbot-ros", *ros_args], {k: v for k, v in names.items() if v is not None}
-        )
+        try:
+            _check_aruco(a)  # before rclpy.init: a bad value is a usage error, not a traceback
+            from perception.ros.aruco_node import run_aruco_node
+
+            return run_aruco_node(
+                a.name, ["eventbot-ros", *ros_args], {k: v for k, v in names.items() if v is not None}
+            )
+        except ValueError as exc:  # ArucoError and the like (also from --ros-args -p values)
+            print(f"eventbot-ros: error: {exc}", file=sys.stderr)
+            return 2
 
     from perception.ros.sim_node import BridgeError, SimBridgeConfig, run_sim_node
 

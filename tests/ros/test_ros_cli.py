@@ -53,3 +53,19 @@ def test_recording_and_the_sim_session_work_without_rclpy():
     )
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
+
+
+@pytest.mark.parametrize(
+    "argv, said",
+    [
+        (["aruco", "--marker-size", "-1"], "marker_size must be positive"),
+        (["aruco", "--marker-size", "0"], "marker_size must be positive"),
+        (["aruco", "--dict", "DICT_NOPE"], "unknown ArUco dictionary 'DICT_NOPE'"),
+    ],
+)
+def test_bad_aruco_parameters_are_usage_errors(monkeypatch, capsys, argv, said):
+    monkeypatch.setattr(cli, "available", lambda: True)  # rejected before any ROS import or rclpy.init
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("eventbot-ros: error: ") and said in err
+    assert "Traceback" not in err
