@@ -48,7 +48,11 @@ class CameraModel:
             dist = np.zeros(5)
         for name in ("width", "height"):
             v = getattr(self, name)
-            if v is not None and (int(v) != v or v <= 0):
+            try:
+                bad = v is not None and (isinstance(v, bool) or int(v) != v or v <= 0)
+            except (TypeError, ValueError):
+                bad = True
+            if bad:
                 raise CameraError(f"CameraModel: {name} must be a positive integer or None, got {v!r}")
         object.__setattr__(self, "K", K)
         object.__setattr__(self, "dist", dist)
@@ -214,8 +218,21 @@ def load_ros_camera_info(path: str | os.PathLike) -> CameraModel:
             cur = cur[part]
         return cur
 
-    w, h = get("image_width"), get("image_height")
-    K = np.asarray(get("camera_matrix.data"), dtype=np.float64)
+    def numbers(key: str, value=None) -> np.ndarray:
+        value = get(key) if value is None else value
+        try:
+            return np.asarray(value, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise CameraError(f"{path}: key '{key}' must hold numbers, got {value!r}") from None
+
+    def integer(key: str) -> int:
+        v = get(key)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or int(v) != v or v <= 0:
+            raise CameraError(f"{path}: key '{key}' must be a positive integer, got {v!r}")
+        return int(v)
+
+    w, h = integer("image_width"), integer("image_height")
+    K = numbers("camera_matrix.data")
     if K.size != 9:
         raise CameraError(f"{path}: key 'camera_matrix.data' must hold 9 numbers, got {K.size}")
     model = get("distortion_model")
@@ -223,7 +240,7 @@ def load_ros_camera_info(path: str | os.PathLike) -> CameraModel:
         raise CameraError(
             f"{path}: key 'distortion_model' is '{model}'; supported: {', '.join(OPENCV_DISTORTION_MODELS)}"
         )
-    D = np.asarray(get("distortion_coefficients.data") or [], dtype=np.float64)
+    D = numbers("distortion_coefficients.data", get("distortion_coefficients.data") or [])
     try:
         return CameraModel(K.reshape(3, 3), D, w, h)
     except CameraError as e:

@@ -165,6 +165,28 @@ def test_ros_camera_info_missing_key(tmp_path, old, new, key):
         load_camera(path)
 
 
+@pytest.mark.parametrize(
+    "old,new,key",
+    [
+        ("image_width: 640", "image_width: abc", "image_width"),
+        ("image_height: 480", "image_height: -480", "image_height"),
+        ("image_width: 640", "image_width: 640.5", "image_width"),
+        ("data: [512.3, 0.0, 301.7,", "data: [fx, 0.0, 301.7,", "camera_matrix.data"),
+        ("data: [-0.21, 0.034,", "data: [k1, 0.034,", "distortion_coefficients.data"),
+    ],
+)
+def test_ros_camera_info_non_numeric_values_name_the_file_and_key(tmp_path, old, new, key):
+    path = tmp_path / "camera_info.yaml"
+    path.write_text(ROS_YAML.replace(old, new, 1))
+    with pytest.raises(CameraError, match=rf"camera_info.yaml: key '{key}' must"):
+        load_camera(path)
+
+
+def test_model_with_a_non_numeric_size_is_rejected():
+    with pytest.raises(CameraError, match="width must be a positive integer"):
+        CameraModel(K_ODD, width="abc", height=10)
+
+
 def test_ros_camera_info_unsupported_model(tmp_path):
     path = tmp_path / "camera_info.yaml"
     path.write_text(ROS_YAML.replace("plumb_bob", "equidistant"))
