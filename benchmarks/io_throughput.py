@@ -63,7 +63,7 @@ def main() -> int:
         )
         print(f"writing {n} events to {txt} ...", flush=True)
         write_events_txt(txt, ev)
-    for p in (args.dir / "events.npy", args.dir / "events.npy.json"):
+    for p in (args.dir / "events.txt.cache.npy", args.dir / "events.txt.cache.json"):
         p.unlink(missing_ok=True)
     # warm the compiled parser and the page cache
     _child(txt, "parse")

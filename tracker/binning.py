@@ -29,7 +29,8 @@ def event_image(events: np.ndarray, sensor_size: tuple[int, int]) -> np.ndarray:
 class Binner:
     """Streaming binning: feed event chunks of any size, get complete :class:`EventFrame` objects.
 
-    In ``duration`` mode a bin is complete once an event at or after its end has arrived (or at :meth:`flush`)."""
+    In ``duration`` mode a bin is complete once an event at or after its end has arrived (or at :meth:`flush`); bins
+    that would hold no event (a gap in the recording) are skipped."""
 
     def __init__(self, cfg: BinningConfig, sensor_size: tuple[int, int]) -> None:
         self.cfg = cfg
@@ -38,11 +39,6 @@ class Binner:
         self._n_pending = 0
         self._bin_start: float | None = None
         self._index = 0
-
-    def reset(self, t_start: float | None = None) -> None:
-        """Drop buffered events; the next bin starts at ``t_start`` (or at the next event)."""
-        self._pending, self._n_pending = [], 0
-        self._bin_start = t_start
 
     def _make(self, ev: np.ndarray, t_start: float, t_end: float) -> EventFrame:
         t = 0.5 * (t_start + t_end) if self.cfg.timestamp == "mid" else t_end
@@ -53,9 +49,6 @@ class Binner:
     def push(self, events: np.ndarray) -> list[EventFrame]:
         if events.size == 0:
             return []
-        if self._bin_start is not None and self.cfg.mode == "count":
-            events = events[events["t"] >= self._bin_start]
-            self._bin_start = None
         self._pending.append(events)
         self._n_pending += events.size
         if self.cfg.mode == "count" and self._n_pending < self.cfg.events_per_bin:
@@ -76,6 +69,9 @@ class Binner:
             t = buf["t"]
             i0 = 0
             while t[-1] >= self._bin_start + d:
+                if t[i0] >= self._bin_start + d:  # a gap in the events: skip the empty bins, emit none
+                    self._bin_start += np.floor((t[i0] - self._bin_start) / d) * d
+                    continue
                 end = self._bin_start + d
                 i1 = int(np.searchsorted(t, end, side="left"))
                 frames.append(self._make(buf[i0:i1], self._bin_start, end))

@@ -42,7 +42,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", type=Path, required=True, help="output folder (tracks.txt, summary.json, config.json)"
     )
     p.add_argument(
-        "--preset", default="default", help="'default' (tuned) or 'paper' (the paper's choices exactly)"
+        "--preset",
+        default=None,
+        help="'default' (tuned; used unless the --config file names a preset) or 'paper' (the paper's choices exactly)",
     )
     p.add_argument("--config", type=Path, help="YAML/TOML/JSON file of config keys (overrides the preset)")
     p.add_argument(
@@ -88,10 +90,13 @@ def main(argv: list[str] | None = None) -> int:
             t_range=(args.t_start, args.t_end),
             cache=not args.no_cache,
             progress=not args.quiet,
-            preset_name=args.preset,
+            preset_name=args.preset or "",
         )
     except (ConfigError, DatasetError, ValueError) as exc:
         print(f"eventbot-track: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"eventbot-track: error: {exc.filename or args.out}: {exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("eventbot-track: interrupted", file=sys.stderr)

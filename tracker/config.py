@@ -278,15 +278,18 @@ def parse_set(items: list[str]) -> dict[str, str]:
 
 
 def build_config(
-    preset_name: str = "default",
+    preset_name: str | None = None,
     file: str | Path | None = None,
     overrides: dict[str, Any] | None = None,
 ) -> TrackerConfig:
-    """A preset, then a config file, then explicit overrides (later wins)."""
-    cfg = preset(preset_name)
-    if file is not None:
-        data = load_config_file(file)
-        data.pop("preset", None)
+    """A preset, then a config file, then explicit overrides (later wins). The preset is ``preset_name`` if given,
+    else the file's ``preset`` key, else ``default``."""
+    data = load_config_file(file) if file is not None else {}
+    file_preset = data.pop("preset", None)
+    if file_preset is not None and not isinstance(file_preset, str):
+        raise ConfigError(f"{file}: 'preset' must be a name, one of {sorted(PRESETS)}")
+    cfg = preset(preset_name or file_preset or "default")
+    if data:
         cfg = apply_overrides(cfg, data)
     if overrides:
         cfg = apply_overrides(cfg, overrides)

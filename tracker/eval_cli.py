@@ -8,6 +8,7 @@ JSON (te_5, age_5, inliers, expected_age, age_mu, per-threshold curves, per-trac
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 
@@ -44,23 +45,43 @@ def main(argv: list[str] | None = None) -> int:
     from tracker.tracks import read_tracks
 
     gt_path = Path(args.gt)
-    if gt_path.is_dir():
-        gt_path = gt_path / "gt_tracks.txt"
+    sensor_size = tuple(args.sensor_size) if args.sensor_size else None
     try:
+        if gt_path.is_dir():
+            if sensor_size is None and args.border > 0 and (gt_path / "images.txt").is_file():
+                from tracker.io import read_images_txt
+
+                frames = read_images_txt(gt_path / "images.txt")
+                if frames:
+                    h, w = frames[0].load().shape[:2]
+                    sensor_size = (w, h)
+            gt_path = gt_path / "gt_tracks.txt"
+        if args.border > 0 and sensor_size is None:
+            raise MetricsError(
+                "--border needs --sensor-size W H, or --gt given as a dataset folder with images.txt"
+            )
         result = evaluate_tracks(
-            read_tracks(args.tracks), read_tracks(gt_path), radius=args.radius, mode=args.mode
+            read_tracks(args.tracks, allow_empty=True),
+            read_tracks(gt_path),
+            radius=args.radius,
+            mode=args.mode,
+            border=args.border,
+            sensor_size=sensor_size,
         )
+        out = Path(args.out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        result.to_json(out)
+        if args.plots:
+            d = Path(args.plots)
+            d.mkdir(parents=True, exist_ok=True)
+            plot_errors(result, d / "errors.png")
+            plot_age_vs_threshold(result, d / "age_vs_threshold.png")
     except (DatasetError, MetricsError) as exc:
-        print(f"eventbot-track eval: error: {exc}")
+        print(f"eventbot-track eval: error: {exc}", file=sys.stderr)
         return 2
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    result.to_json(out)
-    if args.plots:
-        d = Path(args.plots)
-        d.mkdir(parents=True, exist_ok=True)
-        plot_errors(result, d / "errors.png")
-        plot_age_vs_threshold(result, d / "age_vs_threshold.png")
+    except OSError as exc:
+        print(f"eventbot-track eval: error: cannot write {exc.filename}: {exc.strerror}", file=sys.stderr)
+        return 2
     s = result.summary()
     print(
         f"{s['n_matched']} of {s['n_estimated']} tracks matched ({s['n_gt']} gt): te_5 {s.get('te_5', float('nan')):.3f} px, "

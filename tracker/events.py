@@ -23,8 +23,16 @@ def make_events(x, y, t, p, *, sort: bool = False) -> np.ndarray:
     t = np.asarray(t, dtype=np.float64)
     n = t.shape[0]
     ev = np.empty(n, dtype=EVENT_DTYPE)
-    ev["x"] = np.asarray(x)
-    ev["y"] = np.asarray(y)
+    for name, col in (("x", x), ("y", y)):
+        c = np.asarray(col)
+        if c.shape != (n,):
+            raise EventFormatError(f"make_events: {name} has shape {c.shape}, expected ({n},) like t")
+        bad = np.flatnonzero((c < 0) | (c > 65535) | (c != np.round(c))) if n else []
+        if len(bad):
+            raise EventFormatError(
+                f"make_events: {name}[{bad[0]}] = {c[bad[0]]} is not a pixel index in 0..65535"
+            )
+        ev[name] = c
     ev["t"] = t
     pol = np.asarray(p)
     ev["p"] = np.where(pol > 0, 1, -1).astype(np.int8)

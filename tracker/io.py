@@ -9,7 +9,7 @@ A dataset folder holds::
     groundtruth.txt   optional, ``t px py pz qx qy qz qw`` (camera poses)
 
 ``events.txt`` is parsed once by a compiled parser (chunk by chunk, so the text never sits in memory whole) and cached
-as ``events.npy`` beside it (or in ``$XDG_CACHE_HOME/eventbot`` when the folder is read-only); later loads read the cache
+as ``events.txt.cache.npy`` beside it (or in ``$XDG_CACHE_HOME/eventbot`` when the folder is read-only); later loads read the cache
 while it is newer than the text.
 """
 
@@ -185,7 +185,7 @@ def _parse_events_chunk(
         while True:
             while p < end and (buf[p] == 32 or buf[p] == 9 or buf[p] == 44):
                 p += 1
-            if p >= end:
+            if p >= end or (nf == 0 and buf[p] == 35):  # end of line, or a '#' comment line
                 break
             if nf == 4:
                 return k, line, _COLUMNS, line, i, t_prev, unsorted
@@ -343,7 +343,7 @@ def load_events(
     if not path.is_file():
         raise DatasetError(f"{path}: events file not found")
     cdir = _cache_dir_for(path)
-    npy, meta = cdir / "events.npy", cdir / "events.npy.json"
+    npy, meta = cdir / f"{path.name}.cache.npy", cdir / f"{path.name}.cache.json"
     st = path.stat()
     key = {"version": _CACHE_VERSION, "size": st.st_size, "mtime_ns": st.st_mtime_ns, "sorted": sort}
     if cache and npy.is_file() and meta.is_file():

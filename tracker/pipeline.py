@@ -16,6 +16,7 @@ import numpy as np
 from tracker.binning import Binner, EventFrame
 from tracker.config import TrackerConfig
 from tracker.detection import detect_features
+from tracker.events import EventFormatError, validate_events
 from tracker.fast import move_and_discard
 from tracker.registration import Feature, FeatureBank, get_bank_backend
 
@@ -124,12 +125,21 @@ class Tracker:
         self._pending: FrameLike | None = None  # the intensity frame chosen for it
         self._need_init = True
         self._rows: list[np.ndarray] = []
+        self._live: list[tuple[float, int]] = []  # (event frame time, live features after it)
+        self._last_t: float | None = None
 
     # ----------------------------------------------------------------------------------------------- public API
     def step(self, events: np.ndarray) -> list[FrameResult]:
         """Feed a chunk of events (sorted, continuing the previous chunk); returns the event frames completed."""
         if events.size == 0:
             return []
+        validate_events(events, self.sensor_size, where="Tracker.step events")
+        if self._last_t is not None and events["t"][0] < self._last_t:
+            raise EventFormatError(
+                f"Tracker.step: this chunk starts at t={events['t'][0]:.9f} s, before the end of the previous one "
+                f"({self._last_t:.9f} s); feed chunks in time order"
+            )
+        self._last_t = float(events["t"][-1])
         if self._trigger_t is None:
             self._trigger_t = float(
                 events["t"][0]
@@ -148,6 +158,11 @@ class Tracker:
     def features(self) -> list[Feature]:
         """The live features (corner and current model points)."""
         return self.bank.features()
+
+    @property
+    def live(self) -> np.ndarray:
+        """(event frame time, live features after it) per processed event frame."""
+        return np.array(self._live, dtype=np.float64).reshape(-1, 2)
 
     @property
     def tracks(self) -> np.ndarray:
@@ -176,7 +191,14 @@ class Tracker:
             self._pending = self._choose_frame(self._trigger_t)
         while self._pending is not None and self._pending.t <= t_now:
             t0 = time.perf_counter()
-            det = detect_features(self._pending.load(), cfg.detection, cfg.tracking.border_margin)
+            image = self._pending.load()
+            if image.shape[1] != self.sensor_size[0] or image.shape[0] != self.sensor_size[1]:
+                where = getattr(self._pending, "path", f"t={self._pending.t:.6f} s")
+                raise ValueError(
+                    f"intensity frame {where} is {image.shape[1]}x{image.shape[0]}, expected the sensor's "
+                    f"{self.sensor_size[0]}x{self.sensor_size[1]}"
+                )
+            det = detect_features(image, cfg.detection, cfg.tracking.border_margin)
             self.stats.seconds["detection"] += time.perf_counter() - t0
             if len(det.corners) >= cfg.reinit.min_features:
                 self._adopt(det.corners, det.models, self._pending.t)
@@ -211,8 +233,11 @@ class Tracker:
         cfg = self.config
         reinit = False
         if self._need_init:
-            reinit = self._try_initialise(ef.t_end)
+            # a frame up to this event frame's time joins now; one later within the bin joins after it, so that
+            # no track gets a row before its own detection
+            reinit = self._try_initialise(ef.t)
             if not len(self.bank):  # tracking is suspended until a usable frame is reached
+                self._try_initialise(ef.t_end)
                 self.stats.events_skipped += ef.n_events
                 return None
         self.stats.event_frames += 1
@@ -232,7 +257,10 @@ class Tracker:
             self.stats.dropped["step"] += n_step
             self.stats.dropped["border"] += n_border
         self._emit(ef.t, bank.ids, bank.centers)
-        if not self._need_init and len(bank) < cfg.reinit.min_fraction * self._n_init:
+        self._live.append((ef.t, len(bank)))
+        if self._need_init:
+            reinit = self._try_initialise(ef.t_end) or reinit
+        elif len(bank) < cfg.reinit.min_fraction * self._n_init:
             # §3.4: too few features left: reinitialise on the frame closest to this event frame
             self._need_init = True
             self._trigger_t = ef.t_end
@@ -247,6 +275,7 @@ class TrackResult(NamedTuple):
     tracks: np.ndarray  # N x 4 (id, t, x, y)
     stats: dict
     wall_seconds: float
+    live: np.ndarray  # M x 2: (event frame time, live features after it)
 
 
 def track_events(
@@ -270,7 +299,7 @@ def track_events(
     stats = tracker.stats.to_dict()
     stats["wall_seconds"] = round(wall, 4)
     stats["events_per_second_wall"] = tracker.stats.events / wall if wall > 0 else None
-    return TrackResult(tracker.tracks, stats, wall)
+    return TrackResult(tracker.tracks, stats, wall, tracker.live)
 
 
 def track_dataset(dataset, config: TrackerConfig, *, progress=None, chunk: int = 200_000) -> TrackResult:

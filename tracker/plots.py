@@ -142,10 +142,10 @@ def plot_trajectories(tracks: np.ndarray, background: np.ndarray | None, out: Pa
     return out
 
 
-def plot_feature_count(tracks: np.ndarray, out: Path) -> Path:
-    """Live features over time (reinitialisations show as jumps)."""
+def plot_feature_count(live: np.ndarray, out: Path) -> Path:
+    """Live features after each event frame (reinitialisations show as jumps)."""
     plt = _plt()
-    t, counts = np.unique(tracks[:, 1], return_counts=True)
+    t, counts = live[:, 0], live[:, 1]
     fig, ax = plt.subplots(figsize=(7, 3))
     ax.step(t, counts, where="post")
     ax.set_xlabel("time [s]")
@@ -169,5 +169,5 @@ def write_figures(dataset, result, cfg: TrackerConfig, out_dir: Path) -> list[Pa
     paths += plot_icp_step(gray, dataset.events[i0 : i0 + n], dataset.sensor_size, cfg, out_dir)
     if len(result.tracks):
         paths.append(plot_trajectories(result.tracks, gray, out_dir / "fig13_trajectories.png"))
-        paths.append(plot_feature_count(result.tracks, out_dir / "feature_count.png"))
+        paths.append(plot_feature_count(result.live, out_dir / "feature_count.png"))
     return paths

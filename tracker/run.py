@@ -30,7 +30,6 @@ def run_tracking(
     """Track ``dataset_dir`` into ``out_dir``; returns the summary (also written as summary.json)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "config.json").write_text(json.dumps({"preset": preset_name, **cfg.to_dict()}, indent=2))
     t_load = time.perf_counter()
     ds = read_dataset(dataset_dir, sort_events=sort_events, cache=cache)
     load_s = time.perf_counter() - t_load
@@ -57,6 +56,8 @@ def run_tracking(
     finally:
         if bar is not None:
             bar.close()
+    # every output is written once the tracking has succeeded: a failed run leaves an earlier result as it was
+    (out_dir / "config.json").write_text(json.dumps({"preset": preset_name, **cfg.to_dict()}, indent=2))
     write_tracks(out_dir / "tracks.txt", result.tracks)
     n_ids = int(np.unique(result.tracks[:, 0]).size) if len(result.tracks) else 0
     summary = {
@@ -72,6 +73,7 @@ def run_tracking(
         "track_rows": int(len(result.tracks)),
         "features": result.stats["features_total"],
         "reinitialisations": result.stats["reinitialisations"],
+        "warnings": [] if len(result.tracks) else ["no feature was tracked (no usable intensity frame?)"],
         "events_per_second": result.stats["events_per_second_wall"],
         "real_time_factor": (ds.duration / result.wall_seconds) if result.wall_seconds > 0 else None,
         "stats": result.stats,

@@ -27,8 +27,10 @@ def write_tracks(path: str | os.PathLike, tracks: np.ndarray) -> None:
             f.write(f"{int(i)} {t:.9f} {x:.4f} {y:.4f}\n")
 
 
-def read_tracks(path: str | os.PathLike) -> np.ndarray:
-    """Read a tracks file (``id t x y``); raises :class:`DatasetError` naming the line on malformed input."""
+def read_tracks(path: str | os.PathLike, *, allow_empty: bool = False) -> np.ndarray:
+    """Read a tracks file (``id t x y``); raises :class:`DatasetError` naming the line on malformed input.
+
+    An empty file is an error unless ``allow_empty`` (a tracker that found no feature writes one)."""
     path = Path(path)
     if not path.is_file():
         raise DatasetError(f"{path}: tracks file not found")
@@ -36,6 +38,8 @@ def read_tracks(path: str | os.PathLike) -> np.ndarray:
     if rows and not np.all(np.isfinite(rows)):
         bad = int(np.flatnonzero(~np.isfinite(np.asarray(rows)).all(axis=1))[0])
         raise DatasetError(f"{path}: data row {bad + 1}: a field is not finite (expected 'id t x y')")
+    if not rows and allow_empty:
+        return np.zeros((0, 4))
     if not rows:
         raise DatasetError(f"{path}: the tracks file is empty (expected lines 'id t x y')")
     return sort_tracks(np.asarray(rows))

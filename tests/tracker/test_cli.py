@@ -59,3 +59,72 @@ def test_cli_rejects_unknown_config_keys(tmp_path, capsys):
     rc = main([str(ds), "--out", str(tmp_path / "run"), "--quiet", "--set", "binning.bogus=3"])
     assert rc == 2
     assert "unknown config key 'binning.bogus'" in capsys.readouterr().err
+
+
+def test_preset_named_in_the_config_file_is_used_unless_given_on_the_command_line(tmp_path):
+    ds = _dataset(tmp_path)
+    cfg = tmp_path / "cfg.toml"
+    cfg.write_text('preset = "paper"\n[binning]\nevents_per_bin = 1200\n')
+    assert main([str(ds), "--out", str(tmp_path / "a"), "--quiet", "--config", str(cfg)]) == 0
+    a = json.loads((tmp_path / "a" / "config.json").read_text())
+    assert a["backend"] == "open3d" and a["binning"]["events_per_bin"] == 1200
+    assert (
+        main([str(ds), "--out", str(tmp_path / "b"), "--quiet", "--config", str(cfg), "--preset", "default"])
+        == 0
+    )
+    b = json.loads((tmp_path / "b" / "config.json").read_text())
+    assert b["backend"] == "fast" and b["binning"]["events_per_bin"] == 1200
+
+
+def test_failed_run_leaves_the_earlier_result_untouched(tmp_path, capsys):
+    ds = _dataset(tmp_path)
+    out = tmp_path / "run"
+    assert main([str(ds), "--out", str(out), "--quiet"]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    (ds / "calib.txt").unlink()
+    assert main([str(ds), "--out", str(out), "--quiet", "--binning.events-per-bin", "3000"]) == 2
+    after = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    assert after == before
+
+
+def test_unwritable_output_folder_is_a_clear_error(tmp_path, capsys):
+    ds = _dataset(tmp_path)
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    assert main([str(ds), "--out", str(blocker / "run"), "--quiet"]) == 2
+    assert "error:" in capsys.readouterr().err
+
+
+def test_eval_border_ends_gt_tracks_near_the_edge(tmp_path):
+    gt = tmp_path / "gt.txt"
+    est = tmp_path / "est.txt"
+    # one feature moving right from x=100 to x=235 on a 240 px wide sensor; the estimate follows it exactly
+    t = np.linspace(0, 1, 101)
+    rows = np.column_stack([np.zeros_like(t), t, 100 + 135 * t, np.full_like(t, 90.0)])
+    np.savetxt(gt, rows, fmt="%.6f")
+    est_rows = rows[rows[:, 2] <= 200]  # the tracker loses it 40 px from the edge
+    np.savetxt(est, est_rows, fmt="%.6f")
+    out0, out40 = tmp_path / "e0.json", tmp_path / "e40.json"
+    assert main(["eval", str(est), "--gt", str(gt), "--out", str(out0)]) == 0
+    assert (
+        main(
+            [
+                "eval",
+                str(est),
+                "--gt",
+                str(gt),
+                "--out",
+                str(out40),
+                "--border",
+                "40",
+                "--sensor-size",
+                "240",
+                "180",
+            ]
+        )
+        == 0
+    )
+    age0 = json.loads(out0.read_text())["age_5"]
+    age40 = json.loads(out40.read_text())["age_5"]
+    assert age0 < 0.8 and age40 > 0.95
+    assert main(["eval", str(est), "--gt", str(gt), "--out", str(out40), "--border", "40"]) == 2

@@ -51,7 +51,7 @@ def test_binary_cache_is_written_used_and_invalidated(tmp_path):
     txt = tmp_path / "events.txt"
     write_events_txt(txt, ev)
     first, _ = load_events(txt)
-    assert (tmp_path / "events.npy").is_file()
+    assert (tmp_path / "events.txt.cache.npy").is_file()
     cached, _ = load_events(txt)
     np.testing.assert_array_equal(first, cached)
     # a changed text file is parsed again, not served from the stale cache

@@ -107,3 +107,44 @@ def test_frames_with_too_few_features_are_skipped(rects_40_20):
     res = track_events(ev, _frames(blank + frames[3:]), (240, 180), cfg)
     assert res.stats["intensity_frames_skipped"] >= 3
     assert res.tracks[:, 1].min() >= frames[3][0] - 0.01  # within the event frame that reaches it
+
+
+def test_duration_bins_skip_a_gap_in_the_recording():
+    t = np.concatenate(
+        [np.linspace(0, 0.1, 100, endpoint=False), np.linspace(50.0, 50.1, 100, endpoint=False)]
+    )
+    ev = make_events(np.zeros(200), np.zeros(200), t, np.ones(200))
+    frames = Binner(BinningConfig(mode="duration", duration=0.01), (4, 4)).push(ev)
+    assert len(frames) <= 20  # not one frame per 10 ms of the 50 s gap
+    assert all(f.n_events > 0 for f in frames)
+    assert sum(f.n_events for f in frames) == 190  # the last, incomplete bin waits for flush
+
+
+def test_no_track_has_a_row_before_its_detection(rects_40_20):
+    ev, frames, _ = rects_40_20
+    for name in ("default", "paper"):
+        res = track_events(ev, _frames(frames), (240, 180), preset(name))
+        rows = res.tracks
+        for i in np.unique(rows[:, 0]):
+            t = rows[rows[:, 0] == i, 1]  # rows in the order they were written
+            assert np.all(np.diff(t) > 0), f"{name}: track {int(i)} goes back in time"
+
+
+def test_events_outside_the_sensor_or_out_of_order_chunks_are_rejected(rects_40_20):
+    from tracker.events import EventFormatError
+
+    ev, frames, _ = rects_40_20
+    tracker = Tracker(preset("default"), (200, 150), _frames(frames))
+    with pytest.raises(EventFormatError, match="outside the 200x150 sensor"):
+        tracker.step(ev[:5000])
+    tracker = Tracker(preset("default"), (240, 180), _frames(frames))
+    tracker.step(ev[1000:2000])
+    with pytest.raises(EventFormatError, match="before the end of the previous one"):
+        tracker.step(ev[:1000])
+
+
+def test_intensity_frames_of_the_wrong_size_are_an_error(rects_40_20):
+    ev, frames, _ = rects_40_20
+    small = [(t, img[:100, :100]) for t, img in frames]
+    with pytest.raises(ValueError, match="is 100x100, expected the sensor's 240x180"):
+        track_events(ev, _frames(small), (240, 180), preset("default"))
