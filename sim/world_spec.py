@@ -20,6 +20,7 @@ WORLDS_DIR = Path(__file__).with_name("worlds")
 FACES = ("+x", "-x", "+y", "-y")
 FLOOR_TILE = 1.0  # m, checkerboard floor: visual texture for the cameras
 FLOOR_COLORS = ((0.62, 0.6, 0.56), (0.52, 0.5, 0.47))
+ROBOT_RADIUS = 0.178  # m, the Kobuki base (Kobuki user guide: diameter 351.5 mm), as sim.robot.RobotConfig
 MARKER_STANDOFF = 0.002  # m, the textured quad floats this far in front of its face (no depth fighting)
 
 
@@ -111,7 +112,17 @@ class WorldSpec:
         """(xmin, ymin, xmax, ymax): the file's ``bounds`` or the extent of all walls and objects."""
         if self.explicit_bounds is not None:
             return self.explicit_bounds
-        xs, ys = [self.robot_start[0]], [self.robot_start[1]]
+        ext = self.extent()
+        if ext is None:
+            x, y = self.robot_start[:2]
+            return x, y, x, y
+        x, y = self.robot_start[:2]
+        return min(ext[0], x), min(ext[1], y), max(ext[2], x), max(ext[3], y)
+
+    def extent(self) -> tuple[float, float, float, float] | None:
+        """(xmin, ymin, xmax, ymax) of the walls and objects alone (None for a world without any)."""
+        xs: list[float] = []
+        ys: list[float] = []
         for w in self.walls:
             for p in (w.start, w.end):
                 xs += [p[0] - w.thickness / 2, p[0] + w.thickness / 2]
@@ -122,7 +133,7 @@ class WorldSpec:
             hy = (s * o.size[0] + c * o.size[1]) / 2
             xs += [o.x - hx, o.x + hx]
             ys += [o.y - hy, o.y + hy]
-        return min(xs), min(ys), max(xs), max(ys)
+        return (min(xs), min(ys), max(xs), max(ys)) if xs else None
 
 
 # ---------------------------------------------------------------------------------------------------- reading
@@ -352,10 +363,51 @@ def spec_from_dict(data: Any, source: str = "<dict>") -> WorldSpec:
         )
     top.done()
     spec = WorldSpec(name, walls, obstacles, boxes, tuple(rooms), start, bounds, source)
-    b = spec.bounds
-    if not (b[0] <= sx <= b[2] and b[1] <= sy <= b[3]):
-        top.fail("robot", f"start ({sx}, {sy}) lies outside the world bounds {b}")
+    problem = start_problem(spec)
+    if problem:
+        robot.fail("start", problem)
     return spec
+
+
+def _inside(x: float, y: float, rect: tuple[float, float, float, float]) -> bool:
+    return rect[0] <= x <= rect[2] and rect[1] <= y <= rect[3]
+
+
+def start_problem(spec: WorldSpec, radius: float = ROBOT_RADIUS) -> str:
+    """Why the robot (a disc of ``radius``) cannot start where the spec puts it; "" when it can. The start must
+    lie inside the explicit bounds, inside the extent of the walls and objects (or inside a room), and the disc
+    must not overlap an obstacle, a marker box or a solid part of a wall."""
+    x, y = spec.robot_start[:2]
+    b = spec.explicit_bounds
+    if b is not None and not _inside(x, y, b):
+        return f"({x:g}, {y:g}) lies outside the world bounds {b}"
+    ext = spec.extent()
+    if ext is not None and not _inside(x, y, ext) and not any(_inside(x, y, r.rect) for r in spec.rooms):
+        e = tuple(round(v, 3) for v in ext)
+        return f"({x:g}, {y:g}) lies outside the extent of the walls and objects {e} and outside every room"
+    p = np.array([x, y])
+    for kind, items in (("obstacles", spec.obstacles), ("marker_boxes", spec.marker_boxes)):
+        for i, o in enumerate(items):
+            d = p - (o.x, o.y)
+            if getattr(o, "shape", "box") == "cylinder":
+                gap = float(np.linalg.norm(d)) - o.size[0] / 2
+            else:  # distance to the rotated rectangle (negative inside)
+                c, s = math.cos(o.yaw), math.sin(o.yaw)
+                q = np.abs([c * d[0] + s * d[1], -s * d[0] + c * d[1]]) - np.asarray(o.size[:2]) / 2
+                gap = float(np.linalg.norm(np.maximum(q, 0.0)) + min(max(q[0], q[1]), 0.0))
+            if gap < radius:
+                return f"({x:g}, {y:g}): the robot (radius {radius:g} m) overlaps {kind}[{i}] at ({o.x:g}, {o.y:g})"
+    for i, w in enumerate(spec.walls):
+        a, e = np.asarray(w.start, float), np.asarray(w.end, float)
+        if w.length == 0:
+            continue
+        u = (e - a) / w.length
+        along = float(np.clip((p - a) @ u, 0.0, w.length))
+        if any(s0 <= along <= s1 for s0, s1 in w.solid_spans()):
+            gap = float(np.linalg.norm(p - a - along * u)) - w.thickness / 2
+            if gap < radius:
+                return f"({x:g}, {y:g}): the robot (radius {radius:g} m) overlaps walls[{i}]"
+    return ""
 
 
 def load_world_spec(name_or_path: str | Path) -> WorldSpec:

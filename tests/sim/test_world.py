@@ -126,6 +126,19 @@ def test_world_file_round_trips(tmp_path):
     assert spec_from_dict(spec_to_dict(default)) == default
 
 
+def test_start_clear_of_obstacles_walls_and_inside_a_room_is_accepted():
+    doc = _minimal()
+    doc["robot"] = {
+        "start": [3.0, 1.55]
+    }  # 0.25 m from the cylinder (radius 0.2 m at 3, 2) > the robot radius 0.178 m
+    assert spec_from_dict(doc).robot_start[:2] == (3.0, 1.55)
+    doc["robot"] = {"start": [2.0, 0.0]}  # in the doorway
+    assert spec_from_dict(doc).robot_start[:2] == (2.0, 0.0)
+    doc["robot"] = {"start": [6.0, 1.0]}  # beyond the walls and objects, but in a named room
+    doc["rooms"] = [{"name": "porch", "rect": [4.5, 0.0, 7.0, 2.0]}]
+    assert spec_from_dict(doc).robot_start[:2] == (6.0, 1.0)
+
+
 @pytest.mark.parametrize(
     ("edit", "key", "what"),
     [
@@ -150,8 +163,19 @@ def test_world_file_round_trips(tmp_path):
         ),
         (
             lambda d: d.update(bounds=[0, 0, 4, 4], robot={"start": [5.0, 1.0]}),
-            "robot",
+            r"robot\.start",
             "outside the world bounds",
+        ),
+        (lambda d: d.update(robot={"start": [50.0, 50.0]}), r"robot\.start", "outside the extent"),
+        (lambda d: d.update(robot={"start": [3.1, 2.0]}), r"robot\.start", r"overlaps obstacles\[0\]"),
+        (lambda d: d.update(robot={"start": [3.0, 1.65]}), r"robot\.start", r"overlaps obstacles\[0\]"),
+        (lambda d: d.update(robot={"start": [1.0, 0.2]}), r"robot\.start", r"overlaps walls\[0\]"),
+        (
+            lambda d: d.update(
+                robot={"start": [2.0, 1.5]}, marker_boxes=[{"pose": [2.2, 1.5], "markers": [{"id": 3}]}]
+            ),
+            r"robot\.start",
+            r"overlaps marker_boxes\[0\]",
         ),
         (lambda d: d.update(bounds=[0, 0, -4, 4]), "bounds", "xmin < xmax"),
     ],
