@@ -39,6 +39,7 @@ def test_known_points_render_where_the_exposed_intrinsics_project_them(renderer,
         img = of_type(world.step(0.1), CameraImage)[-1]
     assert np.allclose(img.T_world_cam, T_world_cam, atol=1e-6)  # the robot did not move
     rgb = img.rgb.astype(int)
+    errors = []
     for color, (x, y) in colors.items():
         c = int(np.argmax(color))
         # how much the colour stands out of the grey background: proportional to the square's pixel coverage
@@ -48,7 +49,10 @@ def test_known_points_render_where_the_exposed_intrinsics_project_them(renderer,
         w = excess[v, u]
         uv, depth = cam.project(img.K, img.T_world_cam, np.array([[x - 0.001, y, 0.03]]))
         assert depth[0] > 0
-        assert np.hypot(np.average(u, weights=w) - uv[0, 0], np.average(v, weights=w) - uv[0, 1]) < 1.0
+        err = np.hypot(np.average(u, weights=w) - uv[0, 0], np.average(v, weights=w) - uv[0, 1])
+        errors.append(err)
+    # measured 0.05-0.32 px; a half-pixel shift of the pixel-centre convention gives >= 0.5 px
+    assert max(errors) < 0.4, errors
 
 
 def test_raster_and_tiny_renderers_see_the_same_geometry():
