@@ -9,6 +9,7 @@ heading, and refusing to drive forward while the lidar sees something in the cor
 
 from __future__ import annotations
 
+import dataclasses
 import heapq
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -175,6 +176,7 @@ class ControllerConfig:
     robot_radius: float = 0.178  # m
     stop_distance: float = 0.12  # m of free space required ahead of the bumper
     side_margin: float = 0.03  # m, corridor half-width = robot radius + margin
+    creep_v: float = 0.08  # m/s through gaps narrower than the corridor but wider than the robot
 
 
 class Command(NamedTuple):
@@ -211,6 +213,7 @@ class PathFollower:
             raise ValueError(f"PathFollower: path must be N x 2 with N >= 1, got {self.path.shape}")
         self.config = config or ControllerConfig()
         self.goal_yaw = goal_yaw
+        self._tight = dataclasses.replace(self.config, side_margin=0.0)
         self._i = 0
         self._rotating = False
 
@@ -255,5 +258,10 @@ class PathFollower:
         L = max(float(np.hypot(*(target - p))), 1e-3)
         w = float(np.clip(2.0 * v * np.sin(alpha) / L + 0.5 * alpha, -c.max_w, c.max_w))
         if obstacle_ahead(points_base, c, remaining=d_goal):
+            # a round robot moving straight only hits what lies within its radius of the centre line: between
+            # there and the safety margin (a tight doorway, a gap beside furniture) it creeps instead of stopping
+            if not obstacle_ahead(points_base, self._tight, remaining=d_goal):
+                v = min(v, c.creep_v)
+                return Command(v, float(np.clip(w, -4 * v, 4 * v)), False, False)
             return Command(0.0, w if abs(alpha) > np.radians(10) else 0.0, False, True)
         return Command(v, w, False, False)
