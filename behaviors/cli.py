@@ -50,6 +50,15 @@ def parse_args(argv=None) -> argparse.Namespace:
         action="store_true",
         help="a DAVIS on the robot and the event-ICP feature tracker (metrics in summary.json)",
     )
+    p.add_argument(
+        "--record",
+        nargs="?",
+        const="mission.mcap",
+        default=None,
+        metavar="FILE",
+        help="also write the run as an MCAP file of ROS 2 topics in the run folder (default name mission.mcap; "
+        "opens in Foxglove; needs the mcap packages of the [ros] extra, not ROS itself)",
+    )
     p.add_argument("--out", default="out/mission", help="run folder")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     a = p.parse_args(argv)
@@ -79,6 +88,7 @@ def main(argv=None) -> int:
         max_sim_time=a.max_sim_time,
         gui=a.gui,
         event_camera=a.event_camera,
+        record=a.record,
         tree=dataclasses.replace(TreeConfig(), standoff=a.standoff),
     )
     try:

@@ -47,6 +47,7 @@ class MissionConfig:
     progress_period: float = 10.0  # s of sim time between progress lines
     max_overlays: int = 12
     event_camera: bool = False  # a DAVIS on the robot (sim.davis) and the event-ICP tracker (Event_Features)
+    record: str | None = None  # MCAP file name in the run folder (ROS 2 topics, opens in Foxglove), or None
     tree: TreeConfig = field(default_factory=TreeConfig)
     grid: GridConfig = field(default_factory=GridConfig)
     slam: SlamConfig = field(default_factory=SlamConfig)
@@ -55,10 +56,11 @@ class MissionConfig:
 class SimRobot(RobotInterface):
     """RobotInterface over a ``sim.World``: readings delivered by ``World.step`` wait here for the next poll."""
 
-    def __init__(self, world):
+    def __init__(self, world, on_readings: Callable | None = None):
         self.world = world
         self._batch = SensorBatch()
         self.cmd = (0.0, 0.0)
+        self.on_readings = on_readings  # called with each step's readings (e.g. a run recorder)
 
     def now(self) -> float:
         return float(self.world.time)
@@ -72,7 +74,10 @@ class SimRobot(RobotInterface):
         return b
 
     def step(self, dt: float) -> None:
-        self._batch.extend(self.world.step(dt))
+        readings = self.world.step(dt)
+        self._batch.extend(readings)
+        if self.on_readings is not None:
+            self.on_readings(readings)
 
 
 def _camera_config(cfg: MissionConfig):
@@ -152,6 +157,7 @@ def run_mission(cfg: MissionConfig, out: str | Path, progress: Callable[[str], N
     spec = _load_spec(cfg)
     cam_cfg = _camera_config(cfg)
     world = World(spec, seed=cfg.seed, camera_profile=cfg.camera_profile, gui=cfg.gui, camera=cam_cfg)
+    mcap = None
     try:
         dictionary, target_id, size, gt_marker = _target(cfg, world.markers)
         tree_cfg = dataclasses.replace(
@@ -171,15 +177,23 @@ def run_mission(cfg: MissionConfig, out: str | Path, progress: Callable[[str], N
             from sim.davis import DavisRig
 
             rig = DavisRig(world)
-        robot = SimRobot(world if rig is None else rig)
+        if cfg.record:
+            from perception.recording import RunRecorder
+
+            mcap = RunRecorder(out / cfg.record)
+            mcap.write_static_tf(cam_cfg.T_base_cam, world.lidar_config.T_base_lidar)
+        robot = SimRobot(world if rig is None else rig, on_readings=mcap.write_readings if mcap else None)
         grid = OccupancyGrid.around(world.bounds, cfg.grid, pad=1.0)
         slam = ScanMatchingSlam(cfg.slam, grid=grid, initial_pose=None)
         init_blackboard()
         root = build_tree(tree_cfg)
         tree = py_trees.trees.BehaviourTree(root)
-        tree.setup(
-            robot=robot, slam=slam, detector_factory=_detector_factory(dictionary, size), event_source=rig
-        )
+        factory = _detector_factory(dictionary, size)
+        if mcap is not None:
+            from perception.recording import recording_detector_factory
+
+            factory = recording_detector_factory(factory, mcap)
+        tree.setup(robot=robot, slam=slam, detector_factory=factory, event_source=rig)
         _write_tree(root, out)
         rec = _Recorder()
         bb = py_trees.blackboard.Blackboard
@@ -194,6 +208,13 @@ def run_mission(cfg: MissionConfig, out: str | Path, progress: Callable[[str], N
                 tree.tick()
                 t = robot.now()
                 _record(rec, t, root, slam, world, robot, bb)
+                if mcap is not None:
+                    mcap.tick(
+                        t,
+                        lambda: py_trees.display.unicode_tree(root, show_status=True),
+                        slam.grid,
+                        slam.T_map_odom,
+                    )
                 if t >= next_progress:
                     next_progress += cfg.progress_period
                     say(
@@ -232,12 +253,25 @@ def run_mission(cfg: MissionConfig, out: str | Path, progress: Callable[[str], N
             from behaviors.event_nodes import event_outputs
 
             summary["event_camera"] = event_outputs(find(root, "Event_Features"), out)
+        if mcap is not None:
+            mcap.tick(
+                robot.now(),
+                py_trees.display.unicode_tree(root, show_status=True),
+                slam.grid,
+                slam.T_map_odom,
+                final=True,
+            )
+            mcap.close()
+            mcap = None
+            summary["recording"] = cfg.record
         _write_outputs(out, summary, resolved, rec, grid, bb, gt_marker, root)
         say(
             f"{'SUCCESS' if success else 'FAILURE'}: {reason} (sim {robot.now():.1f} s, real-time factor {summary['real_time_factor']:.2f})"
         )
         return summary
     finally:
+        if mcap is not None:  # a failed or interrupted run still closes its recording
+            mcap.close()
         world.close()
         py_trees.blackboard.Blackboard.clear()
 
