@@ -58,6 +58,34 @@ def test_per_pixel_mismatch_sets_per_pixel_counts():
     assert counts.min() < counts.max()  # the mismatch really varies
 
 
+def test_drawn_thresholds_have_the_configured_mean_and_spread():
+    cfg = EventCameraConfig(c_pos=0.15, c_neg=0.25, sigma=0.04)
+    cam = EventCamera(200, 150, cfg, np.random.default_rng(11))
+    n = 200 * 150
+    for drawn, mean in ((cam.c_pos, 0.15), (cam.c_neg, 0.25)):
+        assert drawn.shape == (150, 200)
+        assert abs(drawn.mean() - mean) < 4 * 0.04 / np.sqrt(n)  # 4 standard errors
+        assert drawn.std() == pytest.approx(0.04, rel=0.03)
+    assert not np.array_equal(cam.c_pos - 0.15, cam.c_neg - 0.25)  # two independent draws
+
+
+def test_counts_follow_the_log_change_with_the_configured_thresholds():
+    """sigma = 0: every pixel fires floor(delta log I / C) events with C from the config (not from the camera)."""
+    c_pos, c_neg = 0.15, 0.35
+    cfg = EventCameraConfig(
+        c_pos=c_pos, c_neg=c_neg, sigma=0.0, refractory_period=0.0, shot_noise_rate=0.0, leak_rate=0.0
+    )
+    eps = cfg.log_eps
+    up = run(EventCamera(W, H, cfg), np.linspace(0, 1, 400), lambda t: np.full((H, W), 0.1 + 0.8 * t))
+    down = run(EventCamera(W, H, cfg), np.linspace(0, 1, 400), lambda t: np.full((H, W), 0.9 - 0.8 * t))
+    dl = np.log(eps + 0.9) - np.log(eps + 0.1)
+    assert int(np.floor(dl / c_pos)) == 14 and int(np.floor(dl / c_neg)) == 6  # known answers
+    for ev, c, p in ((up, c_pos, 1), (down, c_neg, -1)):
+        counts = np.zeros((H, W), int)
+        np.add.at(counts, (ev["y"], ev["x"]), 1)
+        assert np.all(counts == int(np.floor(dl / c))) and np.all(ev["p"] == p)
+
+
 def edge_image(t, x0=8.0, v=40.0):
     """Bright on the left of a vertical edge at x0 + v t, dark on the right (1 px linear ramp)."""
     xs = np.arange(W, dtype=float)
