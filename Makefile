@@ -30,7 +30,7 @@ demo: setup
 test: setup
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
-	$(PY) -m pytest -q
+	EVENTBOT_REQUIRE_ROS=1 $(PY) -m pytest -q
 
 lint: setup
 	$(VENV)/bin/ruff check .
