@@ -5,15 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-
-def _size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT such as 640x480, got {text!r}") from None
-    if w <= 0 or h <= 0:
-        raise argparse.ArgumentTypeError(f"camera size must be positive, got {text!r}")
-    return w, h
+from sim.sensors import parse_size  # numpy only
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -26,7 +18,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--duration", type=float, default=30.0, help="sim seconds to drive (default 30)")
     p.add_argument("--camera-profile", default="sim", choices=["sim", "real-robot"])
     p.add_argument(
-        "--camera-size", type=_size, default=None, help="WIDTHxHEIGHT (default: the profile's, 640x480)"
+        "--camera-size", type=parse_size, default=None, help="WIDTHxHEIGHT (default: the profile's, 640x480)"
     )
     p.add_argument("--camera-rate", type=float, default=None, help="Hz (default: the profile's)")
     p.add_argument(

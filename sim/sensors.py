@@ -6,6 +6,7 @@ readings whose delivery time has come. All noise comes from the world's one seed
 
 from __future__ import annotations
 
+import argparse
 import math
 from dataclasses import dataclass
 
@@ -137,6 +138,21 @@ def camera_profile(name: str) -> CameraConfig:
     if name not in CAMERA_PROFILES:
         raise ValueError(f"unknown camera profile {name!r}; expected one of {', '.join(CAMERA_PROFILES)}")
     return CAMERA_PROFILES[name]
+
+
+class SizeError(ValueError, argparse.ArgumentTypeError):
+    """A malformed WIDTHxHEIGHT; also an ``argparse.ArgumentTypeError``, so argparse prints its message."""
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """``"640x480"`` -> ``(640, 480)`` (positive integers; ``X`` also accepted)."""
+    try:
+        w, h = (int(v) for v in str(text).lower().split("x"))
+    except ValueError:
+        raise SizeError(f"expected WIDTHxHEIGHT such as 640x480, got {text!r}") from None
+    if w <= 0 or h <= 0:
+        raise SizeError(f"width and height must be positive, got {text!r}")
+    return w, h
 
 
 @dataclass(frozen=True)

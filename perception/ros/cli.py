@@ -8,16 +8,6 @@ import sys
 from perception.ros import INSTALL_HINT, available
 
 
-def _size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT such as 320x240, got {text!r}") from None
-    if w <= 0 or h <= 0:
-        raise argparse.ArgumentTypeError(f"camera size must be positive, got {text!r}")
-    return w, h
-
-
 def _check_aruco(a: argparse.Namespace) -> None:
     """The detector parameters given on the command line, validated as the node will use them."""
     from perception.aruco import ArucoConfig
@@ -27,6 +17,8 @@ def _check_aruco(a: argparse.Namespace) -> None:
 
 
 def _parser() -> argparse.ArgumentParser:
+    from sim.sensors import parse_size  # numpy only; the bridge is a composition root (as sim_node)
+
     p = argparse.ArgumentParser(prog="eventbot-ros", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
     s = sub.add_parser("sim", help="the simulation as a node on the sim clock (/clock, sensors, perception)")
@@ -37,7 +29,7 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--camera-profile", default="sim", choices=["sim", "real-robot"])
     s.add_argument(
         "--camera-size",
-        type=_size,
+        type=parse_size,
         default=None,
         help="WIDTHxHEIGHT (default: the profile's, 640x480)",
     )

@@ -184,3 +184,19 @@ def test_camera_config_rejects_bad_values():
         CameraConfig(supersample=0)
     with pytest.raises(ValueError, match="range_min"):
         LidarConfig(range_min=9.0)
+
+
+def test_parse_size_and_its_errors():
+    import argparse
+
+    from sim.sensors import SizeError, parse_size
+
+    assert parse_size("640x480") == (640, 480) and parse_size("32X24") == (32, 24)
+    for bad, said in (("0x3", "positive"), ("big", "WIDTHxHEIGHT"), ("1x2x3", "WIDTHxHEIGHT")):
+        with pytest.raises(SizeError, match=said):
+            parse_size(bad)
+    p = argparse.ArgumentParser()
+    p.add_argument("--size", type=parse_size)
+    with pytest.raises(SystemExit):
+        p.parse_args(["--size", "big"])
+    assert isinstance(SizeError("x"), ValueError)
