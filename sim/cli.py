@@ -48,7 +48,7 @@ def main(argv=None) -> int:
     from tqdm import tqdm
 
     from sim.scripted import run_scripted
-    from sim.sensors import camera_profile
+    from sim.sensors import camera_config
     from sim.world import World, WorldFileError, load_world_spec, random_world_spec
 
     try:
@@ -56,11 +56,7 @@ def main(argv=None) -> int:
     except WorldFileError as e:
         print(f"eventbot-sim: {e}", file=sys.stderr)
         return 2
-    cam = camera_profile(a.camera_profile)
-    if a.camera_size is not None:
-        cam = dataclasses.replace(cam, width=a.camera_size[0], height=a.camera_size[1])
-    if a.camera_rate is not None:
-        cam = dataclasses.replace(cam, rate_hz=a.camera_rate)
+    cam = camera_config(a.camera_profile, a.camera_size, a.camera_rate)
     cam = dataclasses.replace(cam, renderer=a.renderer)
     bar = tqdm(total=round(a.duration, 1), unit="sim s", disable=a.quiet, file=sys.stderr)
 

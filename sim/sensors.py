@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import argparse
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -138,6 +138,18 @@ def camera_profile(name: str) -> CameraConfig:
     if name not in CAMERA_PROFILES:
         raise ValueError(f"unknown camera profile {name!r}; expected one of {', '.join(CAMERA_PROFILES)}")
     return CAMERA_PROFILES[name]
+
+
+def camera_config(
+    profile: str, size: tuple[int, int] | None = None, rate: float | None = None
+) -> CameraConfig:
+    """The named profile's camera with its image size (width, height) and frame rate (Hz) replaced when given."""
+    cam = camera_profile(profile)
+    if size is not None:
+        cam = replace(cam, width=int(size[0]), height=int(size[1]))
+    if rate is not None:
+        cam = replace(cam, rate_hz=float(rate))
+    return cam
 
 
 class SizeError(ValueError, argparse.ArgumentTypeError):

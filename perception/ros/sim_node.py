@@ -11,7 +11,6 @@ Like :mod:`behaviors.mission`, this is a composition root: it imports :mod:`sim`
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import math
 import time
@@ -122,20 +121,14 @@ class SimSession:
     ):
         from perception.mapping import GridConfig, OccupancyGrid
         from perception.slam import ScanMatchingSlam, SlamConfig
-        from sim.sensors import camera_profile
+        from sim.sensors import camera_config
         from sim.world import World, load_world_spec, random_world_spec
 
         self.cfg = cfg
         self.out = Fanout(sinks)
         self.say = say or (lambda s: None)
         spec = random_world_spec(cfg.seed) if cfg.world == "random" else load_world_spec(cfg.world)
-        cam = camera_profile(cfg.camera_profile)
-        size, rate = cfg.camera_size, cfg.camera_rate
-        if size is not None:
-            cam = dataclasses.replace(cam, width=int(size[0]), height=int(size[1]))
-        if rate is not None:
-            cam = dataclasses.replace(cam, rate_hz=float(rate))
-        self.camera_config = cam
+        cam = self.camera_config = camera_config(cfg.camera_profile, cfg.camera_size, cfg.camera_rate)
         self.world = World(spec, seed=cfg.seed, camera_profile=cfg.camera_profile, gui=cfg.gui, camera=cam)
         try:
             self.dictionary, self.target_id, self.marker_size = self._target()

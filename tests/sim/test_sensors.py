@@ -200,3 +200,16 @@ def test_parse_size_and_its_errors():
     with pytest.raises(SystemExit):
         p.parse_args(["--size", "big"])
     assert isinstance(SizeError("x"), ValueError)
+
+
+def test_camera_config_overrides_only_what_is_given():
+    from sim.sensors import CAMERA_PROFILES, camera_config
+
+    assert camera_config("real-robot") == CAMERA_PROFILES["real-robot"]
+    c = camera_config("real-robot", (160, 120), 5.0)
+    assert (c.width, c.height, c.rate_hz) == (160, 120, 5.0)
+    assert c.latency_s == CAMERA_PROFILES["real-robot"].latency_s  # the rest of the profile stays
+    with pytest.raises(ValueError, match="unknown camera profile"):
+        camera_config("nope")
+    with pytest.raises(ValueError, match="positive"):
+        camera_config("sim", (0, 10))
