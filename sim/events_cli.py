@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 
-PRESETS = ("shapes_translation", "shapes_rotation", "shapes_6dof", "boxes")
+from sim.sequence_presets import PRESETS
 
 
 def build_parser() -> argparse.ArgumentParser:

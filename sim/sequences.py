@@ -32,10 +32,9 @@ from scipy.spatial.transform import Rotation
 
 from sim.camera import look_at, project, render
 from sim.event_camera import EventCamera, EventCameraConfig, plan_sample_times
+from sim.sequence_presets import PRESETS
 from tracker.io import Calibration, write_dataset
 from tracker.tracks import write_tracks
-
-PRESETS = ("shapes_translation", "shapes_rotation", "shapes_6dof", "boxes")
 
 
 class SequenceError(ValueError):

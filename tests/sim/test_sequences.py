@@ -140,9 +140,9 @@ def test_bad_parameters_raise(tmp_path):
 
 
 def test_cli_lists_the_library_presets():
-    from sim import events_cli, sequences
+    from sim import events_cli, sequence_presets, sequences
 
-    assert events_cli.PRESETS == sequences.PRESETS
+    assert events_cli.PRESETS is sequences.PRESETS is sequence_presets.PRESETS
 
 
 def _segment_distance(p, a, b):
