@@ -19,6 +19,7 @@ boxes' collision shapes, which are the rendered geometry). A point that leaves a
 from __future__ import annotations
 
 import json
+import math
 import tempfile
 import time
 from collections.abc import Callable
@@ -31,7 +32,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from sim.camera import look_at, project, render
-from sim.event_camera import EventCamera, EventCameraConfig, plan_sample_times
+from sim.event_camera import EventCamera, EventCameraConfig, check_motion, plan_sample_times
 from sim.sequence_presets import PRESETS
 from tracker.io import Calibration, write_dataset
 from tracker.tracks import write_tracks
@@ -491,7 +492,7 @@ def _generate(scene, preset, duration, seed, out, progress, cfg, rng, t_start) -
         uvb, zb = project(K, scene.pose(tb), mp)
         ok = _in_image(uva, za, cfg, 30.0) | _in_image(uvb, zb, cfg, 30.0)
         ok &= (za > 0.05) & (zb > 0.05)
-        return float(np.max(np.linalg.norm(uvb[ok] - uva[ok], axis=1))) if ok.any() else 0.0
+        return check_motion(uva[ok], uvb[ok], math.inf)  # largest motion; the planner keeps it <= max_px
 
     frame_times = np.arange(0.0, duration + 1e-9, 1.0 / cfg.frame_rate)
     samples = plan_sample_times(
