@@ -136,19 +136,44 @@ def image_msg(image: np.ndarray, t: float, frame_id: str) -> dict:
     }
 
 
+def distortion_model(dist: np.ndarray) -> tuple[str, np.ndarray]:
+    """The ROS distortion model name (sensor_msgs/distortion_models.hpp) of OpenCV coefficients, and the
+    coefficients to write with it (see :func:`camera_info_msg`)."""
+    d = np.asarray(dist, dtype=np.float64).reshape(-1)
+    if d.size in (0, 4):
+        return "plumb_bob", np.concatenate([d, np.zeros(5 - d.size)])
+    if d.size == 5:
+        return "plumb_bob", d
+    if d.size == 8:
+        return "rational_polynomial", d
+    if d.size in (12, 14):
+        if np.any(d[8:] != 0):
+            raise RecordingError(
+                f"camera_info: {d.size} distortion coefficients with non-zero thin-prism/tilt terms "
+                f"{d[8:].tolist()} have no ROS distortion model (plumb_bob: 5, rational_polynomial: 8)"
+            )
+        return "rational_polynomial", d[:8]
+    raise RecordingError(
+        f"camera_info: expected 0, 4, 5, 8, 12 or 14 distortion coefficients (OpenCV), got {d.size}"
+    )
+
+
 def camera_info_msg(
     K: np.ndarray, dist: np.ndarray, width: int, height: int, t: float, frame_id: str
 ) -> dict:
-    """sensor_msgs/CameraInfo of OpenCV intrinsics (``plumb_bob`` for 5 coefficients)."""
+    """sensor_msgs/CameraInfo of OpenCV intrinsics: ``plumb_bob`` for 4 or 5 coefficients (k1 k2 p1 p2 [k3]),
+    ``rational_polynomial`` for 8 (+ k4 k5 k6). OpenCV's 12 and 14 (thin prism, tilt) have no ROS model: they are
+    written as the 8 of ``rational_polynomial`` when the extra ones are zero and refused otherwise."""
     K = np.asarray(K, dtype=np.float64)
     d = np.asarray(dist, dtype=np.float64).reshape(-1)
+    model, d = distortion_model(d)
     P = np.zeros((3, 4))
     P[:, :3] = K
     return {
         "header": header(t, frame_id),
         "height": int(height),
         "width": int(width),
-        "distortion_model": "plumb_bob" if d.size <= 5 else "rational_polynomial",
+        "distortion_model": model,
         "d": d.tolist(),
         "k": K.reshape(-1).tolist(),
         "r": np.eye(3).reshape(-1).tolist(),

@@ -306,3 +306,26 @@ def test_the_mission_loop_hooks(world_file, tmp_path):
     )  # the last ones not polled
     assert sum(len(m.poses) for m in msgs["/aruco/poses"]) >= 10
     assert n["/tf_static"] == 1 and n["/odom"] >= 70
+
+
+def test_camera_info_distortion_model_follows_the_coefficient_count():
+    from perception.recording import camera_info_msg
+
+    K = np.array([[200.0, 0, 80], [0, 200.0, 60], [0, 0, 1]])
+    cases = {
+        0: ("plumb_bob", [0.0] * 5),
+        4: ("plumb_bob", [0.1, -0.05, 0.001, 0.002, 0.0]),
+        5: ("plumb_bob", [0.1, -0.05, 0.001, 0.002, 0.01]),
+        8: ("rational_polynomial", [0.1, -0.05, 0.001, 0.002, 0.01, 0.2, 0.03, 0.004]),
+    }
+    coeffs = [0.1, -0.05, 0.001, 0.002, 0.01, 0.2, 0.03, 0.004]
+    for n, (model, d) in cases.items():
+        msg = camera_info_msg(K, coeffs[:n], 160, 120, 0.0, "cam")
+        assert (msg["distortion_model"], msg["d"]) == (model, d), n
+    for n in (12, 14):  # OpenCV's thin-prism / tilt terms: none of ROS's models, unless they are zero
+        msg = camera_info_msg(K, coeffs + [0.0] * (n - 8), 160, 120, 0.0, "cam")
+        assert (msg["distortion_model"], msg["d"]) == ("rational_polynomial", coeffs)
+        with pytest.raises(RecordingError, match="no ROS distortion model"):
+            camera_info_msg(K, coeffs + [0.001] * (n - 8), 160, 120, 0.0, "cam")
+    with pytest.raises(RecordingError, match="got 6"):
+        camera_info_msg(K, coeffs[:6], 160, 120, 0.0, "cam")
