@@ -57,6 +57,7 @@ class Frames:
     base: str = "base_link"
     camera: str = "camera_optical_frame"
     lidar: str = "laser"
+    events: str = "davis_optical_frame"  # the event camera (a DAVIS240 in the simulator), its own mount
 
 
 # ------------------------------------------------------------------------------------------------ contents
@@ -335,18 +336,19 @@ class MessageSink:
     def write_clock(self, t: float) -> None:
         self._out("/clock", clock_msg(t), t)
 
-    def write_static_tf(self, T_base_cam: np.ndarray, T_base_lidar: np.ndarray, t: float = 0.0) -> None:
+    def write_static_tf(
+        self,
+        T_base_cam: np.ndarray,
+        T_base_lidar: np.ndarray,
+        t: float = 0.0,
+        T_base_events: np.ndarray | None = None,
+    ) -> None:
+        """The sensor mounts on the base (``T_base_events``: the event camera's, when there is one)."""
         f = self.frames
-        self._out(
-            "/tf_static",
-            tf_msg(
-                [
-                    transform(T_base_cam, t, f.base, f.camera),
-                    transform(T_base_lidar, t, f.base, f.lidar),
-                ]
-            ),
-            t,
-        )
+        tfs = [transform(T_base_cam, t, f.base, f.camera), transform(T_base_lidar, t, f.base, f.lidar)]
+        if T_base_events is not None:
+            tfs.append(transform(T_base_events, t, f.base, f.events))
+        self._out("/tf_static", tf_msg(tfs), t)
 
     def write_camera(self, reading) -> None:
         """Image and camera info of a camera reading (stamp: capture time; delivered at ``reading.t``)."""
@@ -388,10 +390,12 @@ class MessageSink:
         self._out("/mission/tree", string_msg(text), t)
 
     def write_events(self, events: np.ndarray, width: int, height: int, t: float) -> None:
-        self._out("/camera/events", image_msg(event_frame(events, width, height), t, self.frames.camera), t)
+        """An event frame (ON/OFF events coloured) of the event camera, in its frame."""
+        self._out("/camera/events", image_msg(event_frame(events, width, height), t, self.frames.events), t)
 
     def write_features(self, positions: np.ndarray, t: float) -> None:
-        self._out("/tracker/features", features_msg(positions, t, self.frames.camera), t)
+        """Tracked feature positions (pixels of the event camera)."""
+        self._out("/tracker/features", features_msg(positions, t, self.frames.events), t)
 
     def write_readings(self, readings: Iterable) -> None:
         """Dispatch simulator readings (camera images, lidar scans, odometry) by their fields."""

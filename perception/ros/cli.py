@@ -47,7 +47,12 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument(
         "--no-aruco", action="store_true", help="no detection in the node (use eventbot-ros aruco)"
     )
-    s.add_argument("--events", action="store_true", help="publish event frames of a synthetic DVS")
+    s.add_argument(
+        "--events",
+        action="store_true",
+        help="simulate a DAVIS240 (rendered so that the image moves <= ~1 px between samples) and publish its "
+        "event frames (/camera/events, at its 20 Hz APS rate) and the tracked features (/tracker/features)",
+    )
     s.add_argument("--dict", dest="dictionary", default=None, help="target dictionary (default: the world's)")
     s.add_argument("--target-id", type=int, default=None, help="target marker id (default: the world's)")
     s.add_argument("--marker-size", type=float, default=None, help="marker side in m (default: the world's)")

@@ -44,7 +44,9 @@ class SimBridgeConfig:
     max_sim_time: float | None = None  # s; None: run until stopped (or the mission ends)
     mission: bool = False  # run the behaviour tree; /cmd_vel is then ignored
     aruco: bool = True  # publish detections (False: leave /aruco/* to an ``eventbot-ros aruco`` node)
-    events: bool = False  # event frames (synthetic DVS fed with the camera frames) and tracked features
+    # events of a simulated DAVIS240 (sim.davis: its own mount, rendered adaptively so that the image moves at most
+    # 1 px between samples) as event frames at its APS rate, and the paper's tracker on them
+    events: bool = False
     dictionary: str | None = None  # target / detector dictionary; None: the world's first marker
     target_id: int | None = None
     marker_size: float | None = None  # m; None: from the world file
@@ -130,6 +132,8 @@ class SimSession:
         spec = random_world_spec(cfg.seed) if cfg.world == "random" else load_world_spec(cfg.world)
         cam = self.camera_config = camera_config(cfg.camera_profile, cfg.camera_size, cfg.camera_rate)
         self.world = World(spec, seed=cfg.seed, camera_profile=cfg.camera_profile, gui=cfg.gui, camera=cam)
+        self.sim = self.world  # what step() advances: the world, or the DAVIS rig around it
+        self.events = None
         try:
             self.dictionary, self.target_id, self.marker_size = self._target()
             self.out.marker_size = self.marker_size
@@ -137,9 +141,10 @@ class SimSession:
             self.slam = ScanMatchingSlam(SlamConfig(), grid=self.grid, initial_pose=None)
             self.detector = None
             self.tree = self.root = self.robot = None
+            if cfg.events:
+                self._build_events()
             if cfg.mission:
                 self._build_mission()
-            self.events = self._build_events() if cfg.events else None
         except Exception:
             self.world.close()
             raise
@@ -151,7 +156,8 @@ class SimSession:
         self._wall0: float | None = None
         self.done = False
         self.reason = ""
-        self.out.write_static_tf(cam.T_base_cam, self.world.lidar_config.T_base_lidar, 0.0)
+        T_base_events = self.events.davis.T_base_cam if self.events is not None else None
+        self.out.write_static_tf(cam.T_base_cam, self.world.lidar_config.T_base_lidar, 0.0, T_base_events)
         self.out.write_clock(0.0)
 
     # ------------------------------------------------------------------------------------------------ building
@@ -195,7 +201,7 @@ class SimSession:
 
         max_t = self.cfg.max_sim_time or TreeConfig().max_sim_time
         tree_cfg = TreeConfig(target_id=int(self.target_id), max_sim_time=max_t)
-        self.robot = _robot_interface()(self.world)
+        self.robot = _robot_interface()(self.sim)
         init_blackboard()
         self.root = build_tree(tree_cfg)
         self.tree = py_trees.trees.BehaviourTree(self.root)
@@ -204,15 +210,14 @@ class SimSession:
             factory = recording_detector_factory(factory, self.out)
         self.tree.setup(robot=self.robot, slam=self.slam, detector_factory=factory)
 
-    def _build_events(self):
-        from sim.event_camera import EventCamera
-        from tracker.config import preset
-        from tracker.pipeline import ListFrameSource, Tracker
+    def _build_events(self) -> None:
+        from perception.event_features import EventFeatureTracker
+        from sim.davis import DavisRig
 
-        c = self.camera_config
-        self.frames = ListFrameSource()
-        self.tracker = Tracker(preset("default"), (c.width, c.height), self.frames)
-        return EventCamera(c.width, c.height, rng=np.random.default_rng(self.cfg.seed + 1))
+        self.sim = self.events = DavisRig(self.world)
+        self.event_tracker = EventFeatureTracker(self.events.K, self.events.sensor_size)
+        self._event_chunks: list[np.ndarray] = []
+        self._aps_seen = False
 
     # ------------------------------------------------------------------------------------------------ running
     @property
@@ -245,7 +250,7 @@ class SimSession:
         elif self.time + 1e-9 >= self._next_tick:
             self._next_tick += cfg.control_dt
             self._tick()
-        readings = self.world.step(cfg.clock_dt)
+        readings = self.sim.step(cfg.clock_dt)
         t = self.time
         self.out.write_readings(readings)
         if self.robot is not None:
@@ -253,9 +258,8 @@ class SimSession:
         else:
             self._perceive(readings)
         if self.events is not None:
-            for r in readings:
-                if hasattr(r, "rgb"):
-                    self._events(r)
+            for packet in self.events.poll_packets():
+                self._events(packet)
         if t + 1e-9 >= self._next_map and self.slam.T_map_odom is not None:
             self._next_map += cfg.map_period
             self.out.write_map(self.grid, t, self.slam.T_map_odom)
@@ -294,18 +298,18 @@ class SimSession:
                     self.detector = self._detector_factory()(r)
                 self.out.write_aruco(self.detector.detect(r.rgb, t=r.stamp), r.t, r.stamp)
 
-    def _events(self, img) -> None:
-        import cv2
-
-        gray = cv2.cvtColor(np.asarray(img.rgb), cv2.COLOR_RGB2GRAY)
-        first = not math.isfinite(self.events.time)  # the first frame only sets the reference levels
-        ev = self.events.feed(img.stamp, gray)
-        self.frames.add(img.stamp, gray)
-        if first:
-            return
-        c = self.camera_config
-        self.out.write_events(ev, c.width, c.height, img.stamp)
-        for r in self.tracker.step(ev):  # the paper's tracker on the synthetic events
+    def _events(self, packet) -> None:
+        """A DAVIS packet: its events to the tracker; at every APS frame an event frame of the events since the
+        previous one (the APS rate, 20 Hz), and the tracked features of each event frame the tracker completes."""
+        self._event_chunks.append(packet.events)
+        if packet.aps_frame is not None:
+            ev = np.concatenate(self._event_chunks)
+            self._event_chunks = []
+            if self._aps_seen:  # the first APS frame only starts the stream
+                w, h = self.events.sensor_size
+                self.out.write_events(ev, w, h, packet.t)
+            self._aps_seen = True
+        for r in self.event_tracker.process(packet):  # the paper's tracker on the DAVIS events
             self.out.write_features(r.positions, r.frame.t)
 
     def _pace(self, t: float) -> None:

@@ -167,17 +167,27 @@ def test_events_topic(world_file, tmp_path):
         events=True,
         aruco=False,
     )
-    _run(cfg, path, drive_after=0.0)
+    session, _ = _run(cfg, path, drive_after=0.0)
     msgs, _, _ = _read(path)
     assert "/aruco/poses" not in msgs
+    davis = session.events.davis
+    w, h = davis.sensor_size
+    # rendered adaptively: at most 1 px of apparent motion between samples, many samples per camera frame
+    assert (
+        0 < davis.max_motion_px <= 1.15 * davis.cfg.max_px
+    )  # as tests/sim/test_davis.py (linear prediction)
+    assert davis.samples_rendered > 3 * len(msgs["/camera/image_raw"])
     frames = msgs["/camera/events"]
-    assert len(frames) == len(msgs["/camera/image_raw"]) - 1  # the first frame only sets the reference
-    img = np.frombuffer(bytes(frames[-1].data), np.uint8).reshape(frames[-1].height, frames[-1].width, 3)
+    assert len(frames) == davis.aps_frames - 1  # one per APS frame; the first one only starts the stream
+    assert {(f.width, f.height, f.header.frame_id) for f in frames} == {(w, h, "davis_optical_frame")}
+    img = np.frombuffer(bytes(frames[-1].data), np.uint8).reshape(h, w, 3)
     coloured = np.any(img != 255, axis=2).mean()
     assert 0.001 < coloured < 0.9  # the moving robot sees edges change, not the whole image
+    (static,) = msgs["/tf_static"]
+    assert "davis_optical_frame" in {tf.child_frame_id for tf in static.transforms}
     feats = msgs["/tracker/features"]
     assert feats and max(len(f.points) for f in feats) >= 1  # the tracker follows features in the events
-    assert all(0 <= p.x < CAMERA_SIZE[0] and 0 <= p.y < CAMERA_SIZE[1] for f in feats for p in f.points)
+    assert all(0 <= p.x < w and 0 <= p.y < h for f in feats for p in f.points)
 
 
 def test_run_recorder_periods(tmp_path):
