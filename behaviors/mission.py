@@ -81,15 +81,9 @@ class SimRobot(RobotInterface):
 
 
 def _camera_config(cfg: MissionConfig):
-    from sim.sensors import camera_profile
+    from sim.sensors import camera_config
 
-    cam = camera_profile(cfg.camera_profile)
-    size, rate = cfg.camera_size, cfg.camera_rate
-    if size is not None:
-        cam = dataclasses.replace(cam, width=int(size[0]), height=int(size[1]))
-    if rate is not None:
-        cam = dataclasses.replace(cam, rate_hz=float(rate))
-    return cam
+    return camera_config(cfg.camera_profile, cfg.camera_size, cfg.camera_rate)
 
 
 def _load_spec(cfg: MissionConfig):
