@@ -97,7 +97,8 @@ def test_obstacle_ahead_stops_forward_motion():
     cmd = f.command((0.0, 0.0, 0.0), ahead)
     assert cmd.blocked and cmd.v == 0.0
     assert f.command((0.0, 0.0, 0.0), side).v > 0.0
-    beside = np.array([[0.25, 0.19], [0.25, -0.19]])  # a gap 0.38 m wide: wider than the robot, not the corridor
+    # a gap 0.38 m wide: wider than the robot, narrower than its safety corridor
+    beside = np.array([[0.25, 0.19], [0.25, -0.19]])
     assert obstacle_ahead(beside, cfg)
     cmd = f.command((0.0, 0.0, 0.0), beside)
     assert not cmd.blocked and 0.0 < cmd.v <= cfg.creep_v
