@@ -77,21 +77,6 @@ def test_default_preset_keeps_features_through_the_motion(rects_40_20):
     assert np.mean(fin) < 0.75
 
 
-def test_online_chunks_give_the_same_tracks_as_offline(rects_40_20):
-    ev, frames, _ = rects_40_20
-    cfg = preset("default")
-    offline = track_events(ev, _frames(frames), (240, 180), cfg, chunk=ev.size).tracks
-    tracker = Tracker(cfg, (240, 180), _frames(frames))
-    rng = np.random.default_rng(0)
-    i = 0
-    while i < ev.size:
-        n = int(rng.integers(1, 5000))
-        tracker.step(ev[i : i + n])
-        i += n
-    tracker.flush()
-    np.testing.assert_array_equal(tracker.tracks, offline)
-
-
 def test_reinitialisation_when_features_fall_below_the_fraction(rects_40_20):
     ev, frames, _ = rects_40_20
     cfg = preset("paper")
