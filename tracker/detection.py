@@ -58,30 +58,32 @@ def patch_points(binary: np.ndarray, center: np.ndarray, half: int) -> np.ndarra
     return np.column_stack([xs + x0, ys + y0]).astype(np.float64)
 
 
-def subpixel_edge_points(gray: np.ndarray, edges: np.ndarray) -> np.ndarray:
-    """H x W x 2 map of sub-pixel (x, y) for every edge pixel: the parabolic peak of the gradient magnitude along the
-    gradient direction, within half a pixel of the pixel centre."""
-    g = gray.astype(np.float32)
+def subpixel_edge_points(gray: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Sub-pixel positions of edge pixels ``pts`` (N x 2 integer x, y): the parabolic peak of the gradient magnitude
+    along the gradient direction, within half a pixel of the pixel centre."""
+    pts = np.asarray(pts, dtype=np.float64).reshape(-1, 2)
+    if len(pts) == 0:
+        return pts
+    h, w = gray.shape
+    xs, ys = pts[:, 0].astype(np.int64), pts[:, 1].astype(np.int64)
+    x0, x1 = max(int(xs.min()) - 4, 0), min(int(xs.max()) + 5, w)  # margin: Sobel + remap stay exact
+    y0, y1 = max(int(ys.min()) - 4, 0), min(int(ys.max()) + 5, h)
+    g = gray[y0:y1, x0:x1].astype(np.float32)
     gx = cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3)
     gy = cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3)
     mag = np.hypot(gx, gy)
-    ys, xs = np.nonzero(edges)
-    out = np.zeros(edges.shape + (2,), dtype=np.float64)
-    if xs.size == 0:
-        return out
-    m0 = mag[ys, xs]
-    dx = gx[ys, xs] / np.maximum(m0, 1e-9)
-    dy = gy[ys, xs] / np.maximum(m0, 1e-9)
-    map_x = np.stack([xs - dx, xs + dx]).astype(np.float32)
-    map_y = np.stack([ys - dy, ys + dy]).astype(np.float32)
+    lx, ly = xs - x0, ys - y0
+    m0 = mag[ly, lx].astype(np.float64)
+    dx = gx[ly, lx] / np.maximum(m0, 1e-9)
+    dy = gy[ly, lx] / np.maximum(m0, 1e-9)
+    map_x = np.stack([lx - dx, lx + dx]).astype(np.float32)
+    map_y = np.stack([ly - dy, ly + dy]).astype(np.float32)
     side = cv2.remap(mag, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     mm, mp = side[0].astype(np.float64), side[1].astype(np.float64)
     den = mm - 2 * m0 + mp
-    off = np.where(den < -1e-9, 0.5 * (mm - mp) / np.where(den < -1e-9, den, 1.0), 0.0)
-    off = np.clip(off, -0.5, 0.5)
-    out[ys, xs, 0] = xs + off * dx
-    out[ys, xs, 1] = ys + off * dy
-    return out
+    peak = den < -1e-9
+    off = np.clip(np.where(peak, 0.5 * (mm - mp) / np.where(peak, den, 1.0), 0.0), -0.5, 0.5)
+    return np.column_stack([xs + off * dx, ys + off * dy])
 
 
 def detect_corners(gray: np.ndarray, cfg: DetectionConfig, margin: int) -> np.ndarray:
@@ -117,13 +119,13 @@ def detect_features(image: np.ndarray, cfg: DetectionConfig, border_margin: int 
     margin = cfg.half + 1 + border_margin
     corners = detect_corners(gray, cfg, margin)
     edges = edge_map(gray, cfg)
-    sub = subpixel_edge_points(gray, edges) if cfg.subpixel_edges else None
     keep, models = [], []
     for i, c in enumerate(corners):
         m = patch_points(edges, c, cfg.half)
-        if sub is not None and len(m):
-            m = sub[m[:, 1].astype(int), m[:, 0].astype(int)]
         if len(m) >= cfg.min_model_points:
             keep.append(i)
             models.append(m)
+    if cfg.subpixel_edges and models:  # one pass over the model points of every kept patch
+        sizes = np.cumsum([len(m) for m in models])[:-1]
+        models = np.split(subpixel_edge_points(gray, np.concatenate(models)), sizes)
     return Detection(corners[keep].reshape(-1, 2), models, edges, corners, gray)
