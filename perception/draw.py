@@ -127,12 +127,15 @@ def render_marker_view(
 
 
 def expand_inputs(inputs: Sequence[str | os.PathLike]) -> list[Path]:
-    """Files named directly (images or videos) and the images and videos in named folders (sorted, not recursive)."""
+    """Files named directly (images or videos) and the image and video files in named folders (sorted, not
+    recursive; a sub-folder named like an image is not an input)."""
     files: list[Path] = []
     for raw in inputs:
         p = Path(raw)
         if p.is_dir():
-            inside = sorted(q for q in p.iterdir() if q.suffix.lower() in IMAGE_SUFFIXES + VIDEO_SUFFIXES)
+            inside = sorted(
+                q for q in p.iterdir() if q.suffix.lower() in IMAGE_SUFFIXES + VIDEO_SUFFIXES and q.is_file()
+            )
             if not inside:
                 raise MediaError(
                     f"{p}: the folder holds no images or videos ({', '.join(IMAGE_SUFFIXES)} ...)"

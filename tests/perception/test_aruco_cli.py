@@ -254,3 +254,13 @@ def test_bad_inputs(tmp_path, frames, capsys):
     args = ["detect", str(small), "--marker-size", "0.15", "--calib", str(tmp_path / "cam.yml")]
     assert main([*args, "--out", str(tmp_path / "o5")]) == 2
     assert "320 x 240 but the camera model is 640 x 480" in capsys.readouterr().err
+
+
+def test_folder_with_a_subfolder_named_like_an_image(tmp_path, frames):
+    folder, truth = frames
+    (folder / "sub.png").mkdir()
+    out = tmp_path / "out"
+    assert main(["detect", str(folder), "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert sorted(p.rsplit("/", 1)[-1] for p in summary["inputs"]) == sorted(truth)
+    assert summary["detections"] == 3
