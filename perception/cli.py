@@ -81,10 +81,19 @@ def main(argv: list[str] | None = None) -> int:
             sequence=args.sequence,
             progress=True,
         )
+        for fail in s.failed:
+            print(f"eventbot-aruco: error: {fail.error}", file=sys.stderr)
         print(
             f"{s.frames} frames from {s.sources} inputs: {s.detections} markers in {s.frames_with_markers} frames, "
             f"ids {s.ids}; poses: {'yes' if s.pose else 'no'}; wrote {s.out_dir / 'detections.jsonl'}"
         )
+        if s.failed:
+            print(
+                f"eventbot-aruco: {len(s.failed)} of {s.sources} inputs failed (listed in "
+                f"{s.out_dir / 'summary.json'}); the others were processed",
+                file=sys.stderr,
+            )
+            return 2
         return 0
     except ValueError as e:
         print(f"eventbot-aruco: error: {e}", file=sys.stderr)

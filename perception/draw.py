@@ -159,9 +159,14 @@ def is_video(path: Path) -> bool:
     return path.suffix.lower() in VIDEO_SUFFIXES
 
 
-def read_image(path: str | os.PathLike) -> np.ndarray:
-    """BGR uint8 image; MediaError if it cannot be decoded."""
-    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+def read_image(path: str | os.PathLike, *, ignore_orientation: bool = False) -> np.ndarray:
+    """BGR uint8 image; MediaError if it cannot be decoded.
+
+    OpenCV turns a JPEG by its EXIF orientation tag by default (a phone photo tagged 6 is read as 600 x 800
+    although its sensor wrote 800 x 600). ``ignore_orientation`` keeps the pixels as the sensor wrote them: a
+    camera calibration describes the sensor, so the detector reads images that way when it has one."""
+    flags = cv2.IMREAD_COLOR | (cv2.IMREAD_IGNORE_ORIENTATION if ignore_orientation else 0)
+    img = cv2.imread(str(path), flags)
     if img is None:
         raise MediaError(f"{path}: cannot read the image (missing, empty, corrupt or unsupported format)")
     return img
@@ -215,6 +220,11 @@ def iter_video(path: str | os.PathLike) -> Iterator[tuple[int, float | None, np.
 # ------------------------------------------------------------------------------------------------------ running
 
 
+class InputFailure(NamedTuple):
+    source: str
+    error: str  # the message, naming the source
+
+
 class DetectSummary(NamedTuple):
     out_dir: Path
     sources: int
@@ -223,6 +233,7 @@ class DetectSummary(NamedTuple):
     detections: int
     ids: list[int]
     pose: bool  # whether poses were estimated
+    failed: list[InputFailure]  # inputs skipped (or cut short) by an error, in input order
 
 
 def _unique(path: Path, used: set[Path]) -> Path:
@@ -248,7 +259,11 @@ def detect_media(
     frames (``annotated/<name>.png``, or ``annotated/<name>.mp4`` for a video) to ``out_dir``.
 
     The pose memory of the detector is reset for each video and, unless ``sequence``, for each image (photos are
-    independent; frames of one sequence in a folder are not)."""
+    independent; frames of one sequence in a folder are not). With a camera, images are read without their EXIF
+    rotation (see :func:`read_image`).
+
+    An input that cannot be read or does not fit the camera is skipped (a video that ends early keeps the
+    frames it had) and listed in ``failed`` and in ``summary.json``; the run goes on with the other inputs."""
     from tqdm import tqdm
 
     files = expand_inputs(inputs)
@@ -260,7 +275,8 @@ def detect_media(
     det = ArucoDetector(config, camera)
     note = None if det.can_estimate_pose else NO_POSE_NOTE
     axis = 0.5 * config.marker_size if config.marker_size else None
-    total = sum(video_info(f).frames if is_video(f) else 1 for f in files)
+    total = sum(_announced_frames(f) for f in files)
+    failed: list[InputFailure] = []
     n_frames = n_marked = n_det = 0
     ids: set[int] = set()
     used: set[Path] = set()
@@ -280,35 +296,45 @@ def detect_media(
             bar.update(1)
             return draw_detections(frame, dets, camera, axis, note) if annotate else frame
 
+        def run_video(f: Path) -> None:
+            det.reset()
+            writer = None
+            try:
+                for i, t, frame in iter_video(f):
+                    drawn = handle(f, i, t, frame)
+                    if annotate:
+                        if writer is None:
+                            writer = _open_writer(_unique(ann_dir / (f.stem + ".mp4"), used), f, drawn)
+                        writer.write(drawn)
+            finally:
+                if writer is not None:
+                    writer.release()
+
+        def run_image(f: Path) -> None:
+            if not sequence:
+                det.reset()
+            drawn = handle(f, 0, None, read_image(f, ignore_orientation=camera is not None))
+            if annotate:
+                path = _unique(ann_dir / (f.stem + ".png"), used)
+                if not cv2.imwrite(str(path), drawn):
+                    raise OSError(f"{path}: cannot write the annotated image")
+
         try:
             for f in files:
-                if is_video(f):
-                    det.reset()
-                    writer = None
-                    try:
-                        for i, t, frame in iter_video(f):
-                            drawn = handle(f, i, t, frame)
-                            if annotate:
-                                if writer is None:
-                                    writer = _open_writer(
-                                        _unique(ann_dir / (f.stem + ".mp4"), used), f, drawn
-                                    )
-                                writer.write(drawn)
-                    finally:
-                        if writer is not None:
-                            writer.release()
-                else:
-                    if not sequence:
-                        det.reset()
-                    drawn = handle(f, 0, None, read_image(f))
-                    if annotate:
-                        cv2.imwrite(str(_unique(ann_dir / (f.stem + ".png"), used)), drawn)
+                try:
+                    run_video(f) if is_video(f) else run_image(f)
+                except (ValueError, cv2.error) as e:
+                    msg = str(e).strip()
+                    failed.append(InputFailure(str(f), msg if msg.startswith(str(f)) else f"{f}: {msg}"))
         finally:
             bar.close()
 
-    summary = DetectSummary(out, len(files), n_frames, n_marked, n_det, sorted(ids), det.can_estimate_pose)
+    summary = DetectSummary(
+        out, len(files), n_frames, n_marked, n_det, sorted(ids), det.can_estimate_pose, failed
+    )
     doc = {
         "inputs": [str(f) for f in files],
+        "failed": [f._asdict() for f in failed],
         "config": asdict(config),
         "camera": camera.to_dict() if camera is not None else None,
         "frames": n_frames,
@@ -320,6 +346,16 @@ def detect_media(
     }
     (out / "summary.json").write_text(json.dumps(doc, indent=2) + "\n")
     return summary
+
+
+def _announced_frames(f: Path) -> int:
+    """Frames an input announces (for the progress bar); a video that cannot be opened fails later, in the run."""
+    if not is_video(f):
+        return 1
+    try:
+        return video_info(f).frames
+    except MediaError:
+        return 0
 
 
 def _open_writer(path: Path, source: Path, first: np.ndarray) -> cv2.VideoWriter:

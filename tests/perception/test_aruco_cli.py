@@ -253,7 +253,41 @@ def test_bad_inputs(tmp_path, frames, capsys):
     write_calib(tmp_path / "cam.yml")
     args = ["detect", str(small), "--marker-size", "0.15", "--calib", str(tmp_path / "cam.yml")]
     assert main([*args, "--out", str(tmp_path / "o5")]) == 2
-    assert "320 x 240 but the camera model is 640 x 480" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "a.png: detect: the image is 320 x 240 but the camera model is 640 x 480" in err
+    assert json.loads((tmp_path / "o5" / "summary.json").read_text())["failed"][0]["source"].endswith("a.png")
+
+
+def test_exif_rotated_photo_is_read_as_the_sensor_wrote_it(tmp_path):
+    """A phone photo 640 x 480 tagged orientation 6 (shown 480 x 640) fits a 640 x 480 calibration."""
+    T = pose(1.0, 15.0)
+    img = render_marker_view("DICT_ARUCO_ORIGINAL", 6, SIZE, K, T, W, H)
+    exif = Image.Exif()
+    exif[0x0112] = 6  # Orientation: rotate 90 CW to display
+    photo = tmp_path / "phone.jpg"
+    Image.fromarray(img).save(photo, exif=exif, quality=95)
+    assert cv2.imread(str(photo)).shape[:2] == (W, H)  # OpenCV's default turns it
+    write_calib(tmp_path / "cam.yml")
+    out = tmp_path / "out"
+    args = ["detect", str(photo), "--marker-size", "0.15", "--calib", str(tmp_path / "cam.yml")]
+    assert main([*args, "--out", str(out)]) == 0
+    (row,) = read_jsonl(out / "detections.jsonl")
+    assert row["id"] == 6 and np.linalg.norm(np.asarray(row["tvec"]) - T[:3, 3]) < 0.01
+
+
+def test_bad_file_in_a_folder_is_skipped_and_reported(tmp_path, frames, capsys):
+    folder, truth = frames
+    (folder / "broken.png").write_bytes(b"\x89PNG not really")
+    out = tmp_path / "out"
+    assert main(["detect", str(folder), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "broken.png: cannot read the image" in err and "1 of 4 inputs failed" in err
+    summary = json.loads((out / "summary.json").read_text())
+    assert [f["source"].rsplit("/", 1)[-1] for f in summary["failed"]] == ["broken.png"]
+    assert summary["detections"] == 3 and summary["frames"] == 3
+    assert sorted(r["id"] for r in read_jsonl(out / "detections.jsonl")) == sorted(
+        m for m, _ in truth.values()
+    )
 
 
 def test_folder_with_a_subfolder_named_like_an_image(tmp_path, frames):
