@@ -59,7 +59,7 @@ def main(argv: list[str] | None = None) -> int:
 
         from perception.aruco import ArucoConfig
         from perception.camera import load_camera
-        from perception.draw import NO_POSE_NOTE, detect_media
+        from perception.draw import detect_media, no_pose_note
 
         config = ArucoConfig(
             dictionary=args.dict,
@@ -70,8 +70,9 @@ def main(argv: list[str] | None = None) -> int:
             max_skew_deg=args.max_skew,
         )
         camera = load_camera(args.calib) if args.calib else None
-        if camera is None or args.marker_size is None:
-            print(f"note: {NO_POSE_NOTE}; detecting markers only", file=sys.stderr)
+        note = no_pose_note(camera, args.marker_size)
+        if note:
+            print(f"note: {note}: detecting markers only, no poses", file=sys.stderr)
         s = detect_media(
             args.inputs,
             config,

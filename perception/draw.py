@@ -24,7 +24,19 @@ from perception.camera import CameraModel
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".pgm", ".ppm", ".pbm")
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg", ".wmv")
-NO_POSE_NOTE = "no calibration: a pose needs a camera calibration (--calib) and a marker size"
+
+
+def no_pose_note(camera: CameraModel | None, marker_size: float | None) -> str | None:
+    """Why no pose is estimated (naming what is missing: --calib, --marker-size or both), or None."""
+    missing = [
+        what
+        for what, absent in (
+            ("no --calib (a pose needs a camera calibration)", camera is None),
+            ("no --marker-size (a pose needs the side of the black square)", marker_size is None),
+        )
+        if absent
+    ]
+    return "; ".join(missing) or None
 
 
 class MediaError(ValueError):
@@ -273,7 +285,7 @@ def detect_media(
     if annotate:
         ann_dir.mkdir(exist_ok=True)
     det = ArucoDetector(config, camera)
-    note = None if det.can_estimate_pose else NO_POSE_NOTE
+    note = no_pose_note(camera, config.marker_size)
     axis = 0.5 * config.marker_size if config.marker_size else None
     total = sum(_announced_frames(f) for f in files)
     failed: list[InputFailure] = []

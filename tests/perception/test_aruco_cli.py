@@ -124,7 +124,7 @@ def test_detect_folder_without_calibration(tmp_path, frames, capsys):
         == 0
     )
     err = capsys.readouterr().err
-    assert "pose needs a camera calibration" in err
+    assert "no --calib (a pose needs a camera calibration)" in err and "--marker-size" not in err
     rows = read_jsonl(out / "detections.jsonl")
     assert sorted((r["source"].rsplit("/", 1)[-1], r["id"]) for r in rows) == sorted(
         (name, mid) for name, (mid, _) in truth.items()
@@ -298,3 +298,17 @@ def test_folder_with_a_subfolder_named_like_an_image(tmp_path, frames):
     summary = json.loads((out / "summary.json").read_text())
     assert sorted(p.rsplit("/", 1)[-1] for p in summary["inputs"]) == sorted(truth)
     assert summary["detections"] == 3
+
+
+def test_calibration_without_marker_size_says_so(tmp_path, frames, capsys):
+    folder, _ = frames
+    write_calib(tmp_path / "cam.yml")
+    out = tmp_path / "out"
+    assert main(["detect", str(folder), "--calib", str(tmp_path / "cam.yml"), "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "no --marker-size" in err and "calibration" not in err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["pose"] is False and summary["note"].startswith("no --marker-size")
+    assert main(["detect", str(folder), "--out", str(tmp_path / "o2")]) == 0
+    assert "no --calib" in capsys.readouterr().err
+    assert "no --marker-size" in json.loads((tmp_path / "o2" / "summary.json").read_text())["note"]
