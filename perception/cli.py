@@ -99,6 +99,10 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as e:
         print(f"eventbot-aruco: error: {e}", file=sys.stderr)
         return 2
+    except OSError as e:  # --out is a file, not writable, disk full ...
+        msg = f"{e.filename}: {e.strerror}" if e.filename and e.strerror else str(e)
+        print(f"eventbot-aruco: error: {msg} (output --out {args.out})", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

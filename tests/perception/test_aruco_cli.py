@@ -312,3 +312,16 @@ def test_calibration_without_marker_size_says_so(tmp_path, frames, capsys):
     assert main(["detect", str(folder), "--out", str(tmp_path / "o2")]) == 0
     assert "no --calib" in capsys.readouterr().err
     assert "no --marker-size" in json.loads((tmp_path / "o2" / "summary.json").read_text())["note"]
+
+
+def test_out_that_cannot_be_written(tmp_path, frames, capsys):
+    folder, _ = frames
+    taken = tmp_path / "taken"
+    taken.write_text("a file, not a folder")
+    assert main(["detect", str(folder), "--out", str(taken)]) == 2
+    err = capsys.readouterr().err
+    assert f"eventbot-aruco: error: {taken}: " in err and "Traceback" not in err
+    below = taken / "marker"
+    assert main(["generate", "--id", "1", "--size-mm", "50", "--out", str(below)]) == 2
+    err = capsys.readouterr().err
+    assert f"eventbot-aruco: error: {taken}: " in err
