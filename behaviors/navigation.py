@@ -294,6 +294,7 @@ class InspectSurfaces(_Node):
         self._arrived_t = None
         self._empty_until = -np.inf
         self.visited = 0
+        self.tries_per_tick = 5  # A* searches per tick at most (update() must not block)
 
     def initialise(self) -> None:
         self.drv.reset(self.now())
@@ -306,6 +307,8 @@ class InspectSurfaces(_Node):
         self.target, self._arrived_t, self.drv.follower = None, None, None
 
     def _choose(self, pose) -> bool:
+        """Plan to one of the nearest targets; True while targets are left (the chosen one or, when all
+        tried ones had no path and were given up, the rest for the next tick), False when none is left."""
         grid, cov = self.bb.grid, self.bb.coverage
         cost = cost_grid(grid, self.planner)
         navigable = navigable_mask(grid, self.planner, margin=0.0)
@@ -318,11 +321,12 @@ class InspectSurfaces(_Node):
             grid.cell_to_world,
             grid.resolution,
         )
-        for tg in targets[:5]:
+        tried = targets[: self.tries_per_tick]
+        for tg in tried:
             path = plan_path(grid, pose[:2], tg.viewpoint[:2], self.planner, cost=cost)
             self.target = tg
             if path is None:
-                self._give_up_target()
+                self._give_up_target()  # marks its surface done: it is not offered again
                 continue
             self.drv.reset(self.now())
             self.drv.follower = PathFollower(path.points, self._look, goal_yaw=float(tg.viewpoint[2]))
@@ -330,7 +334,7 @@ class InspectSurfaces(_Node):
             self.bb.path = path.points
             self.bb.goal_view = tg.viewpoint
             return True
-        return False
+        return len(targets) > len(tried)
 
     def update(self) -> Status:
         pose, grid, cov = self.bb.pose, self.bb.grid, self.bb.coverage
@@ -348,6 +352,10 @@ class InspectSurfaces(_Node):
             )
             self.feedback_message = "nothing left to inspect"
             return Status.FAILURE
+        if self.target is None:  # the nearest targets had no path: the others next tick
+            self.robot.stop()
+            self.feedback_message = "no path to the nearest viewpoints, trying the others"
+            return Status.RUNNING
         if self._arrived_t is not None:  # dwell at the viewpoint so the camera delivers frames
             self.robot.stop()
             seen = self.bb.last_image_stamp >= self._arrived_t + 0.1  # an image taken here was processed

@@ -1,0 +1,97 @@
+"""Target choice of the navigation behaviours: unreachable and stuck targets are given up, the others tried."""
+
+import numpy as np
+import py_trees
+import pytest
+from bt_fakes import ScriptedRobot
+from py_trees.common import Status
+
+import behaviors.navigation as navigation
+from behaviors.frontiers import CameraCoverage, inspection_targets
+from behaviors.navigation import InspectSurfaces
+from behaviors.planning import PlannerConfig, navigable_mask
+from perception.mapping import OccupancyGrid
+
+BB = py_trees.blackboard.Blackboard
+
+
+def tick(b):
+    for _ in b.tick():
+        pass
+    return b.status
+
+
+def segmented_room() -> OccupancyGrid:
+    """A known free 6 x 4 m room whose walls are 1 m pieces with 0.3 m unknown gaps: 14 separate surfaces."""
+    g = OccupancyGrid.around((0, 0, 6, 4))
+
+    def fill(x0, y0, x1, y1, v):
+        (r0, c0), (r1, c1) = g.world_to_cell([[x0, y0], [x1, y1]])
+        g.logodds[r0:r1, c0:c1] = v
+
+    fill(0, 0, 6, 4, -3.0)
+    for x in np.arange(0.0, 6.0, 1.3):
+        fill(x, -0.1, x + 1.0, 0.0, 3.0)
+        fill(x, 4.0, x + 1.0, 4.1, 3.0)
+    for y in np.arange(0.0, 4.0, 1.3):
+        fill(-0.1, y, 0.0, y + 1.0, 3.0)
+        fill(6.0, y, 6.1, y + 1.0, 3.0)
+    return g
+
+
+class NoPathFirst:
+    """plan_path that finds no path for its first ``n`` calls, then plans for real."""
+
+    def __init__(self, n, real):
+        self.n, self.real, self.goals = n, real, []
+
+    def __call__(self, grid, start, goal, config=None, cost=None):
+        self.goals.append(np.asarray(goal, dtype=float).copy())
+        if len(self.goals) <= self.n:
+            return None
+        return self.real(grid, start, goal, config, cost=cost)
+
+
+@pytest.fixture
+def room_bb():
+    grid = segmented_room()
+    pose = np.array([3.0, 2.0, 0.0])
+    BB.set("/grid", grid)
+    BB.set("/coverage", CameraCoverage(grid.logodds.shape))
+    BB.set("/pose", pose)
+    BB.set("/scan_points", np.zeros((0, 2)))
+    nav = navigable_mask(grid, PlannerConfig(), margin=0.0)
+    rc = grid.world_to_cell([pose[:2]])[0]
+    # the targets as InspectSurfaces sees them (own coverage: the search marks surfaces without a viewpoint)
+    cov = CameraCoverage(grid.logodds.shape)
+    return inspection_targets(grid.occupied(), grid.free(), nav, cov, rc, grid.cell_to_world, grid.resolution)
+
+
+def test_inspect_tries_beyond_the_nearest_unreachable_viewpoints(room_bb, monkeypatch):
+    targets = room_bb
+    assert len(targets) > 7
+    fake = NoPathFirst(6, navigation.plan_path)
+    monkeypatch.setattr(navigation, "plan_path", fake)
+    ins = InspectSurfaces("ins")
+    ins.setup(robot=ScriptedRobot())
+    assert tick(ins) == Status.RUNNING  # the 5 nearest have no path: given up, the others remain
+    assert ins.target is None and len(fake.goals) == 5
+    assert tick(ins) == Status.RUNNING  # the 6th has no path either, the 7th has one
+    assert len(fake.goals) == 7 and ins.drv.follower is not None
+    np.testing.assert_allclose(ins.target.point, targets[6].point)
+    np.testing.assert_allclose(BB.get("/goal_view"), targets[6].viewpoint)
+    for tg, goal in zip(targets[:7], fake.goals):
+        np.testing.assert_allclose(goal, tg.viewpoint[:2])
+
+
+def test_inspect_fails_once_no_viewpoint_has_a_path(room_bb, monkeypatch):
+    targets = room_bb
+    fake = NoPathFirst(10**6, navigation.plan_path)
+    monkeypatch.setattr(navigation, "plan_path", fake)
+    ins = InspectSurfaces("ins")
+    ins.setup(robot=ScriptedRobot())
+    statuses = [tick(ins) for _ in range(len(targets))]
+    n_ticks = -(-len(targets) // 5)
+    assert statuses[: n_ticks - 1] == [Status.RUNNING] * (n_ticks - 1)
+    assert statuses[n_ticks - 1] == Status.FAILURE and "every reachable surface" in BB.get("/failure_reason")
+    assert len(fake.goals) == len(targets)  # each tried once
