@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
 
@@ -43,12 +44,43 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+MAX_PNG_SIDE_PX = 30000  # 900 Mpx: well beyond any printer's page at 4800 dpi
+
+
+def _check_generate(args: argparse.Namespace) -> None:
+    """ValueError naming the option when --size-mm, --dpi or --quiet-zone cannot give a printable marker."""
+    from perception.aruco import marker_bits
+
+    if not 50 <= args.dpi <= 4800:
+        raise ValueError(f"--dpi {args.dpi}: expected 50..4800")
+    if not (math.isfinite(args.size_mm) and args.size_mm > 0):
+        raise ValueError(f"--size-mm {args.size_mm}: expected a positive finite size in millimetres")
+    if not (math.isfinite(args.quiet_zone) and 1 <= args.quiet_zone <= 10):
+        raise ValueError(
+            f"--quiet-zone {args.quiet_zone}: expected 1..10 modules (the detector needs at least one)"
+        )
+    modules = marker_bits(args.dict) + 2
+    side_px = round(args.size_mm / 25.4 * args.dpi)
+    if side_px < modules:
+        raise ValueError(
+            f"--size-mm {args.size_mm:g} at --dpi {args.dpi} is {side_px} px, fewer than the {modules} modules "
+            f"of {args.dict}: expected at least {modules * 25.4 / args.dpi:.2f} mm"
+        )
+    total_px = side_px * (1 + 2 * args.quiet_zone / modules)
+    if total_px > MAX_PNG_SIDE_PX:
+        raise ValueError(
+            f"--size-mm {args.size_mm:g} at --dpi {args.dpi} with --quiet-zone {args.quiet_zone:g} gives a PNG "
+            f"{total_px:.0f} px wide: expected at most {MAX_PNG_SIDE_PX} (lower --dpi or --size-mm)"
+        )
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         if args.command == "generate":
             from perception.draw import write_printable_marker
 
+            _check_generate(args)
             res = write_printable_marker(
                 args.dict, args.id, args.size_mm, args.out, dpi=args.dpi, quiet_zone_modules=args.quiet_zone
             )

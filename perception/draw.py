@@ -10,6 +10,7 @@ and a PDF page of the true physical size.
 from __future__ import annotations
 
 import json
+import math
 import os
 from collections.abc import Iterator, Sequence
 from dataclasses import asdict
@@ -404,11 +405,11 @@ def write_printable_marker(
     from matplotlib.figure import Figure  # no pyplot: no global backend state
     from matplotlib.patches import Rectangle
 
-    if not size_mm > 0:
-        raise ValueError(f"size_mm must be positive, got {size_mm}")
+    if not (math.isfinite(size_mm) and size_mm > 0):
+        raise ValueError(f"size_mm must be positive and finite, got {size_mm}")
     if not 50 <= dpi <= 4800:
         raise ValueError(f"dpi must be in 50..4800, got {dpi}")
-    if quiet_zone_modules < 1:
+    if not (math.isfinite(quiet_zone_modules) and quiet_zone_modules >= 1):
         raise ValueError(
             f"quiet_zone_modules must be >= 1 (a white module around the border), got {quiet_zone_modules}"
         )

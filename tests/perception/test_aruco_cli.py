@@ -325,3 +325,26 @@ def test_out_that_cannot_be_written(tmp_path, frames, capsys):
     assert main(["generate", "--id", "1", "--size-mm", "50", "--out", str(below)]) == 2
     err = capsys.readouterr().err
     assert f"eventbot-aruco: error: {taken}: " in err
+
+
+@pytest.mark.parametrize(
+    "option, value, expected",
+    [
+        ("--size-mm", "inf", "--size-mm inf: expected a positive finite size"),
+        ("--size-mm", "nan", "--size-mm nan: expected a positive finite size"),
+        ("--size-mm", "-5", "--size-mm -5.0: expected a positive finite size"),
+        ("--size-mm", "0.01", "--size-mm 0.01 at --dpi 600 is 0 px, fewer than the 7 modules"),
+        ("--size-mm", "5000", "gives a PNG 151856 px wide: expected at most 30000"),
+        ("--quiet-zone", "nan", "--quiet-zone nan: expected 1..10 modules"),
+        ("--quiet-zone", "0.5", "--quiet-zone 0.5: expected 1..10 modules"),
+        ("--dpi", "10", "--dpi 10: expected 50..4800"),
+    ],
+)
+def test_generate_rejects_bad_sizes(tmp_path, capsys, option, value, expected):
+    args = ["generate", "--id", "1", "--size-mm", "50", "--out", str(tmp_path / "m")]
+    i = args.index(option) + 1 if option in args else len(args)
+    args = args[:i] + [value] + args[i + 1 :] if option in args else [*args, option, value]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert expected in err and "Traceback" not in err
+    assert not (tmp_path / "m.png").exists()
