@@ -12,6 +12,7 @@ from perception.aruco import (
     dictionary_id,
     generate_marker,
     marker_bits,
+    quad_shape,
     rotation_angle_deg,
     square_object_points,
 )
@@ -315,3 +316,23 @@ def test_exactly_square_on_marker_has_a_finite_pose():
     assert rotation_angle_deg(d.T_cam_marker[:3, :3], FACING) < 1e-3
     # the next frame's choice still works against a finite memory
     assert det.from_corners(1, corners + 0.01, t=0.1).choice in ("error", "error-ambiguous")
+
+
+def test_quad_shape_known_answers():
+    s = 37.5
+    square = np.array([[10.0, 20.0], [10.0 + s, 20.0], [10.0 + s, 20.0 + s], [10.0, 20.0 + s]])
+    area, min_side, skew = quad_shape(square)
+    assert (
+        area == pytest.approx(s * s) and min_side == pytest.approx(s) and skew == pytest.approx(0.0, abs=1e-9)
+    )
+    # rhombus of side a with corner angles 60 and 120 degrees: area a^2 sin 60, skew 30
+    a, th = 20.0, np.radians(60.0)
+    rhombus = np.array(
+        [[0.0, 0.0], [a, 0.0], [a + a * np.cos(th), a * np.sin(th)], [a * np.cos(th), a * np.sin(th)]]
+    )
+    area, min_side, skew = quad_shape(rhombus + 5.0)
+    assert area == pytest.approx(a * a * np.sin(th))
+    assert min_side == pytest.approx(a) and skew == pytest.approx(30.0)
+    # a 40 x 10 rectangle: shortest side 10, no skew
+    area, min_side, skew = quad_shape(np.array([[0.0, 0.0], [40.0, 0.0], [40.0, 10.0], [0.0, 10.0]]))
+    assert (area, min_side) == pytest.approx((400.0, 10.0)) and skew == pytest.approx(0.0, abs=1e-9)
