@@ -178,6 +178,8 @@ class DetectAruco(_Node):
         self.detector = None
         self.detector_factory = None
         self.slam = None
+        self._pending: list = []  # (image, detection) of the target awaiting a SLAM pose
+        self.max_pending = 16
 
     def setup(self, **kwargs) -> None:
         super().setup(**kwargs)
@@ -194,10 +196,15 @@ class DetectAruco(_Node):
             mine = [d for d in dets if int(d.id) == self.target_id]
             if mine:
                 self._keep_frame(img, dets)
-            for det in mine:
+            self._pending.extend((img, det) for det in mine)
+        if self.slam.T_map_odom is not None:  # world-frame observations need the SLAM pose at the stamp
+            for img, det in self._pending:
                 obs = self._observe(img, det)
                 if obs is not None:
                     self.estimator.add(obs)
+            self._pending.clear()
+        else:  # no odometry yet: keep the latest detections until it arrives
+            del self._pending[: -self.max_pending]
         est = self.estimator.estimate()
         if est is not None:
             self.bb.marker = est

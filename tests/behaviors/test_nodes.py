@@ -268,3 +268,23 @@ def test_geometric_detector_fake_agrees_with_detect_aruco():
         tick(d)
         robot.step()
     np.testing.assert_allclose(BB.get("/marker").position, [3.0, 1.6, 0.3], atol=1e-6)
+
+
+def test_detect_aruco_keeps_detections_until_slam_has_odometry():
+    slam = ScanMatchingSlam(initial_pose=(1.0, 2.0, np.pi / 2))  # no odometry yet
+    T_cm = np.eye(4)
+    T_cm[:3, :3] = np.diag([-1.0, 1.0, -1.0])
+    T_cm[:3, 3] = [0.0, 0.0, 1.5]
+    d = setup(
+        DetectAruco("d", target_id=7),
+        robot=ScriptedRobot(),
+        slam=slam,
+        detector=ListDetector([FakeDetection(7, T_cm)]),
+    )
+    BB.set("/new_images", [_image(0.0)])
+    assert tick(d) == Status.RUNNING  # an image before the first odometry
+    assert BB.get("/marker") is None and len(d.frames) == 1
+    slam.add_odometry(0.05, (0.0, 0.0, 0.0))
+    BB.set("/new_images", [])
+    assert tick(d) == Status.RUNNING
+    np.testing.assert_allclose(BB.get("/marker").position, [1.0, 3.6, 0.3], atol=1e-9)
