@@ -55,31 +55,37 @@ class EventOverlay:
             self.stride *= 2
 
     def write(self, folder: str | Path, scale: int = 3, trail: int = 8) -> list[Path]:
-        """``event_tracks.mp4`` and three stills in ``folder`` (all frames as PNG if no video writer opens)."""
+        """``event_tracks.mp4`` and three stills in ``folder`` (all frames as PNG if no video writer opens).
+
+        Frames are drawn and written one at a time (a 400-frame run at 3x is ~480 MB of drawn frames)."""
         import cv2
 
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
-        if not self.frames:
+        n = len(self.frames)
+        if not n:
             return []
-        imgs = [self.draw(i, scale, trail) for i in range(len(self.frames))]
-        h, w = imgs[0].shape[:2]
+        first = self.draw(0, scale, trail)
+        h, w = first.shape[:2]
         path = folder / "event_tracks.mp4"
         fps = max(1.0, self.rate_hz / self.stride)
         vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
-        written = []
         video = vw.isOpened()
-        if video:
-            for im in imgs:
-                vw.write(im)
+        stills = {0, n // 2, n - 1} if video else set(range(n))
+        written = []
+        try:
+            for i in range(n):
+                im = first if i == 0 else self.draw(i, scale, trail)
+                if video:
+                    vw.write(im)
+                if i in stills:
+                    p = folder / f"event_tracks_{i:04d}_t{self.frames[i].t:07.2f}.png"
+                    if not cv2.imwrite(str(p), im):
+                        raise OSError(f"{p}: cannot write the overlay still")
+                    written.append(p)
+        finally:
             vw.release()
-            written.append(path)
-        stills = sorted({0, len(imgs) // 2, len(imgs) - 1}) if video else range(len(imgs))
-        for i in stills:
-            p = folder / f"event_tracks_{i:04d}_t{self.frames[i].t:07.2f}.png"
-            cv2.imwrite(str(p), imgs[i])
-            written.append(p)
-        return written
+        return [path, *written] if video else written
 
     def draw(self, i: int, scale: int = 3, trail: int = 8) -> np.ndarray:
         """Frame i as a BGR image, ``scale`` times the sensor size."""

@@ -214,3 +214,11 @@ def test_overlay_keeps_frames_from_the_whole_run_when_full(tmp_path):
     assert all(len(f.ev_xy) == 10 for f in ov.frames)
     files = ov.write(tmp_path)
     assert files and all(p.stat().st_size > 0 for p in files)
+    stills = sorted(p for p in files if p.suffix == ".png")
+    if any(p.suffix == ".mp4" for p in files):
+        cap = cv2.VideoCapture(str(tmp_path / "event_tracks.mp4"))
+        assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == len(ov)
+        cap.release()
+        assert [int(p.name.split("_")[2]) for p in stills] == sorted({0, len(ov) // 2, len(ov) - 1})
+    for p in stills:
+        np.testing.assert_array_equal(cv2.imread(str(p)), ov.draw(int(p.name.split("_")[2])))
