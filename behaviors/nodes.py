@@ -4,7 +4,7 @@ The navigation behaviours are in :mod:`behaviors.navigation`.
 
 Lifecycle (py_trees): ``__init__`` holds configuration only, ``setup(**kwargs)`` receives the handles
 (``robot``: :class:`behaviors.interface.RobotInterface`, ``slam``: a :class:`perception.slam.ScanMatchingSlam`,
-``detector``: anything with ``detect(rgb, t) -> list`` of detections with ``id`` and ``T_cam_marker``, or
+``detector``: anything with ``detect(gray, t) -> list`` of detections with ``id`` and ``T_cam_marker``, or
 ``detector_factory(image) -> detector``), ``update`` never blocks. Sensors write the blackboard, task
 behaviours read it. Time is the robot clock.
 """
@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
+import cv2
 import numpy as np
 import py_trees
 from py_trees.common import Access, Status
@@ -160,6 +161,14 @@ class MarkerEstimator:
         return MarkerEstimate(pos, nrm, int(ok.sum()), min(ts), max(ts))
 
 
+def _gray(rgb: np.ndarray) -> np.ndarray:
+    """The gray image of an RGB camera image (the detectors take gray; their 3-channel input is BGR)."""
+    img = np.asarray(rgb)
+    if img.ndim == 3 and img.shape[2] == 3:
+        return cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
+    return img
+
+
 class DetectAruco(_Node):
     """Runs the detector on every new image; target detections become world-frame observations."""
 
@@ -192,7 +201,7 @@ class DetectAruco(_Node):
             self.n_images += 1
             if self.detector is None:
                 self.detector = self.detector_factory(img)
-            dets = self.detector.detect(img.rgb, t=img.stamp)
+            dets = self.detector.detect(_gray(img.rgb), t=img.stamp)
             mine = [d for d in dets if int(d.id) == self.target_id]
             if mine:
                 self._keep_frame(img, dets)

@@ -288,3 +288,32 @@ def test_detect_aruco_keeps_detections_until_slam_has_odometry():
     BB.set("/new_images", [])
     assert tick(d) == Status.RUNNING
     np.testing.assert_allclose(BB.get("/marker").position, [1.0, 3.6, 0.3], atol=1e-9)
+
+
+def test_detect_aruco_gives_the_detector_the_gray_of_the_rgb_image():
+    import cv2
+
+    from perception.aruco import ArucoConfig, ArucoDetector, generate_marker
+    from perception.camera import CameraModel
+
+    # white as pure red and black as pure blue (RGB): read as BGR, the marker would come out inverted
+    code = generate_marker("DICT_4X4_50", 7, 120)
+    page = np.full((240, 320), 255, np.uint8)
+    page[60:180, 100:220] = code
+    rgb = np.where(page[..., None] > 127, [255, 0, 0], [0, 0, 255]).astype(np.uint8)
+    assert ArucoDetector(ArucoConfig("DICT_4X4_50")).detect(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))  # sanity
+    K = np.array([[300.0, 0, 160], [0, 300.0, 120], [0, 0, 1]])
+    slam = ScanMatchingSlam()
+    slam.add_odometry(0.0, (0.0, 0.0, 0.0))
+    d = setup(
+        DetectAruco("d", target_id=7),
+        robot=ScriptedRobot(),
+        slam=slam,
+        detector=ArucoDetector(
+            ArucoConfig("DICT_4X4_50", 0.15), camera=CameraModel(K, np.zeros(5), 320, 240)
+        ),
+    )
+    BB.set("/new_images", [CameraImage(0.0, 0.0, rgb, K, np.zeros(5), T_BASE_CAM)])
+    assert tick(d) == Status.RUNNING
+    assert len(d.frames) == 1 and [det.id for det in d.frames[0][1]] == [7]
+    assert BB.get("/marker") is not None
