@@ -111,6 +111,10 @@ class RecentFrames:
         self._frames: deque[_Frame] = deque(maxlen=maxlen)
         self._served = -np.inf  # time of the latest frame handed out
 
+    @property
+    def latest_t(self) -> float | None:
+        return self._frames[-1].t if self._frames else None
+
     def add(self, frame: _Frame) -> None:
         if self._frames and frame.t <= self._frames[-1].t:
             raise EventFeaturesError(
@@ -174,6 +178,7 @@ class EventFeatureTracker:
         self.sim_span_s = 0.0  # sim time covered by the packets processed
         self.events = 0
         self.packets = 0
+        self.aps_frames_dropped = 0  # APS frames whose stamp is not after the previous frame's
         self.overlay = EventOverlay(self.config.overlay_frames, self.config.overlay_events)
         self._ev_since_frame: list[np.ndarray] = []
 
@@ -181,8 +186,12 @@ class EventFeatureTracker:
     def process(self, packet) -> list[FrameResult]:
         """Feed one DAVIS packet; returns the event frames it completed."""
         t0 = time.perf_counter()
-        if packet.aps_frame is not None:
-            self.frames.add(_Frame(float(packet.t), packet.aps_frame, packet.depth, packet.T_world_cam))
+        aps = packet.aps_frame
+        if aps is not None and self.frames.latest_t is not None and float(packet.t) <= self.frames.latest_t:
+            aps = None  # a repeated or out-of-order stamp (a bridge resending a frame): dropped, counted
+            self.aps_frames_dropped += 1
+        if aps is not None:
+            self.frames.add(_Frame(float(packet.t), aps, packet.depth, packet.T_world_cam))
         self._add_poses(packet.pose_times, packet.poses)
         self.gt_s += time.perf_counter() - t0
         t1, c1 = time.perf_counter(), time.process_time()
@@ -208,7 +217,7 @@ class EventFeatureTracker:
                 self.tracker.stats.events,
                 max(self.tracker.stats.initialisations - 1, 0),
             )
-        self._keep_overlay(packet)
+        self._keep_overlay(packet, aps)
         self.gt_s += time.perf_counter() - t2
         return results
 
@@ -391,6 +400,7 @@ class EventFeatureTracker:
         out: dict[str, Any] = {
             "events": self.events,
             "packets": self.packets,
+            "aps_frames_dropped": self.aps_frames_dropped,
             "sim_time_of_events_s": round(self.sim_span_s, 4),
             "processing_time_s": round(self.processing_s, 4),
             "processing_cpu_s": round(self.processing_cpu_s, 4),
@@ -436,16 +446,16 @@ class EventFeatureTracker:
         return out
 
     # ---------------------------------------------------------------------------------------------- overlay
-    def _keep_overlay(self, packet) -> None:
+    def _keep_overlay(self, packet, aps: np.ndarray | None) -> None:
         if packet.events.size:
             self._ev_since_frame.append(packet.events)
-        if packet.aps_frame is None:
+        if aps is None:
             return
         ev = np.concatenate(self._ev_since_frame) if self._ev_since_frame else packet.events[:0]
         self._ev_since_frame = []
         live = set(self.live.ids.tolist())
         gt = [self._gt_latest[i] for i in sorted(self._gt_latest) if i in live]
-        self.overlay.add(packet.t, packet.aps_frame, ev, self.live.ids, self.live.positions, gt)
+        self.overlay.add(packet.t, aps, ev, self.live.ids, self.live.positions, gt)
 
     def write_overlay(self, folder: str | Path, scale: int = 3, trail: int = 8) -> list[Path]:
         """Overlay video (events red/blue, tracks green with trails, ground truth yellow) and three stills."""

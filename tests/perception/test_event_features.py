@@ -222,3 +222,20 @@ def test_overlay_keeps_frames_from_the_whole_run_when_full(tmp_path):
         assert [int(p.name.split("_")[2]) for p in stills] == sorted({0, len(ov) // 2, len(ov) - 1})
     for p in stills:
         np.testing.assert_array_equal(cv2.imread(str(p)), ov.draw(int(p.name.split("_")[2])))
+
+
+def test_repeated_or_old_aps_stamps_are_dropped_and_counted():
+    packets = _packets(0.3)
+    m = _tracker()
+    with_frame = [p for p in packets if p.aps_frame is not None]
+    n_frames = 0
+    for p in packets:
+        m.process(p)
+        if p is with_frame[2]:  # the same frame again, then one from the past
+            m.process(SimpleNamespace(**{**p.__dict__, "events": p.events[:0]}))
+            m.process(SimpleNamespace(**{**with_frame[0].__dict__, "events": p.events[:0]}))
+        n_frames += p.aps_frame is not None
+    metrics = m.metrics()
+    assert metrics["aps_frames_dropped"] == 2
+    assert len(m.overlay) == n_frames
+    assert len(m.tracks) > 0 and metrics["features_total"] > 0
