@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
 
@@ -16,12 +17,33 @@ def _size(text: str) -> tuple[int, int]:
     return w, h
 
 
+def _positive(text: str) -> float:
+    """A finite number > 0 (NaN and infinity pass ``x <= 0`` checks; they are refused here)."""
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (math.isfinite(x) and x > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+    return x
+
+
+def _seed(text: str) -> int:
+    try:
+        x = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if x < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
+    return x
+
+
 def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="eventbot-mission", description=__doc__)
     p.add_argument(
         "--world", default="default", help="default | a world YAML file | random (seeded by --seed)"
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the run (sensor noise, random world)")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of the run (sensor noise, random world)")
     p.add_argument("--camera-profile", default="sim", choices=["sim", "real-robot"])
     p.add_argument(
         "--camera-size",
@@ -29,7 +51,9 @@ def parse_args(argv=None) -> argparse.Namespace:
         default=None,
         help="WIDTHxHEIGHT (default: the profile's, 640x480)",
     )
-    p.add_argument("--camera-rate", type=float, default=None, help="Hz (default: the profile's, 30 or 1.7)")
+    p.add_argument(
+        "--camera-rate", type=_positive, default=None, help="Hz (default: the profile's, 30 or 1.7)"
+    )
     p.add_argument(
         "--dict",
         dest="dictionary",
@@ -40,10 +64,13 @@ def parse_args(argv=None) -> argparse.Namespace:
         "--target-id", type=int, default=None, help="target marker id (default: the world's marker)"
     )
     p.add_argument(
-        "--marker-size", type=float, default=None, help="printed marker side in m (default: from the world)"
+        "--marker-size",
+        type=_positive,
+        default=None,
+        help="printed marker side in m (default: from the world)",
     )
-    p.add_argument("--standoff", type=float, default=0.5, help="m in front of the marker to stop at")
-    p.add_argument("--max-sim-time", type=float, default=300.0, help="time budget in sim seconds")
+    p.add_argument("--standoff", type=_positive, default=0.5, help="m in front of the marker to stop at")
+    p.add_argument("--max-sim-time", type=_positive, default=300.0, help="time budget in sim seconds")
     p.add_argument("--gui", action="store_true", help="open pybullet's window")
     p.add_argument(
         "--event-camera",
@@ -61,12 +88,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     )
     p.add_argument("--out", default="out/mission", help="run folder")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
-    a = p.parse_args(argv)
-    if a.max_sim_time <= 0:
-        p.error(f"--max-sim-time must be positive, got {a.max_sim_time}")
-    if a.standoff <= 0:
-        p.error(f"--standoff must be positive, got {a.standoff}")
-    return a
+    return p.parse_args(argv)
 
 
 def main(argv=None) -> int:
