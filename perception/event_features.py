@@ -171,9 +171,9 @@ class EventFeatureTracker:
         self.gt_ended = {"left_image": 0, "hidden": 0}
         self.live = LiveTracks(0.0, np.zeros(0, np.int64), np.zeros((0, 2)), 0, 0)
         self.processing_s = 0.0  # wall time in Tracker.step
-        self.processing_cpu_s = (
-            0.0  # CPU time of the process in Tracker.step (a shared machine inflates the wall)
-        )
+        # CPU time of the process during Tracker.step (its helper threads included; other jobs on a shared
+        # machine inflate the wall time, not this)
+        self.processing_cpu_s = 0.0
         self.gt_s = 0.0  # wall time of the ground-truth bookkeeping (evaluation only)
         self.sim_span_s = 0.0  # sim time covered by the packets processed
         self.events = 0
@@ -394,9 +394,11 @@ class EventFeatureTracker:
 
     # ---------------------------------------------------------------------------------------------- results
     def metrics(self) -> dict:
-        """te_5, age_5 and the other tracking metrics against the reprojection ground truth, with throughput."""
+        """te_5, age_5 and the other tracking metrics against the reprojection ground truth, with throughput (wall
+        and CPU time); ``keeps_up``: the tracker's CPU time is below the sim time of the events it processed."""
         self.tracker.flush()
         stats = self.tracker.stats.to_dict()
+        sim = self.sim_span_s
         out: dict[str, Any] = {
             "events": self.events,
             "packets": self.packets,
@@ -406,9 +408,14 @@ class EventFeatureTracker:
             "processing_cpu_s": round(self.processing_cpu_s, 4),
             "ground_truth_time_s": round(self.gt_s, 4),
             "events_per_second": self.events / self.processing_s if self.processing_s > 0 else None,
-            "event_rate_hz": self.events / self.sim_span_s if self.sim_span_s > 0 else None,
-            "tracker_load": self.processing_s / self.sim_span_s if self.sim_span_s > 0 else None,
-            "keeps_up": bool(self.processing_s < self.sim_span_s) if self.sim_span_s > 0 else None,
+            "events_per_cpu_second": self.events / self.processing_cpu_s
+            if self.processing_cpu_s > 0
+            else None,
+            "event_rate_hz": self.events / sim if sim > 0 else None,
+            "tracker_load": self.processing_s / sim if sim > 0 else None,  # wall / sim
+            "tracker_load_cpu": self.processing_cpu_s / sim if sim > 0 else None,
+            # on CPU time: the wall time of a machine shared with other jobs says little about the tracker
+            "keeps_up": bool(self.processing_cpu_s < sim) if sim > 0 else None,
             "features_without_gt": dict(self.no_gt),
             "silhouette_corners": self.silhouette_corners,
             "gt_tracks_ended": dict(self.gt_ended),

@@ -39,6 +39,12 @@ def test_live_tracks_reach_the_blackboard_while_the_robot_turns(tmp_path):
         assert max(seen) >= 4  # features were detected and are being tracked
         assert np.all(np.isfinite(live.positions))
         m = event_outputs(node, tmp_path)
-    assert m["events"] == live.n_events and m["keeps_up"] in (True, False)
+    assert m["events"] == live.n_events
+    # the tracks have ground truth and follow it (the reprojected 3-D points of their corners)
+    assert m["features_total"] >= 4 and m["n_matched"] >= 0.8 * m["n_estimated"]
+    assert m["te_5"] <= 2.0 and m["inliers_5"] >= 0.5
+    for k in ("processing_time_s", "processing_cpu_s", "tracker_load", "tracker_load_cpu", "event_rate_hz"):
+        assert np.isfinite(m[k]) and m[k] > 0, k
+    assert isinstance(m["keeps_up"], bool)
     assert m["sensor"]["aps_frames"] >= 24
     assert (tmp_path / "event_camera" / "tracks.txt").exists()

@@ -110,7 +110,30 @@ def test_live_tracks_and_keeping_up_are_reported(tracked):
     assert len(m.live.ids) > 0 and m.live.positions.shape == (len(m.live.ids), 2)
     assert m.live.t > 0.5
     assert metrics["sim_time_of_events_s"] == pytest.approx(1.0, abs=0.02)
-    assert metrics["keeps_up"] == (metrics["processing_time_s"] < metrics["sim_time_of_events_s"])
+    for k in (
+        "processing_time_s",
+        "processing_cpu_s",
+        "tracker_load",
+        "tracker_load_cpu",
+        "events_per_second",
+    ):
+        assert np.isfinite(metrics[k]) and metrics[k] > 0, k
+    assert isinstance(metrics["keeps_up"], bool)
+
+
+def test_keeping_up_is_judged_on_cpu_time_not_wall_time(tracked):
+    m, _ = tracked
+    wall, cpu = m.processing_s, m.processing_cpu_s
+    try:
+        m.processing_s, m.processing_cpu_s = 10 * m.sim_span_s, 0.5 * m.sim_span_s  # a busy shared machine
+        busy = m.metrics()
+        m.processing_s, m.processing_cpu_s = 0.5 * m.sim_span_s, 2 * m.sim_span_s  # a slow tracker
+        slow = m.metrics()
+    finally:
+        m.processing_s, m.processing_cpu_s = wall, cpu
+    assert busy["keeps_up"] is True and busy["tracker_load"] == pytest.approx(10.0)
+    assert busy["tracker_load_cpu"] == pytest.approx(0.5)
+    assert slow["keeps_up"] is False and slow["tracker_load_cpu"] == pytest.approx(2.0)
 
 
 def test_overlay_video_and_stills(tracked, tmp_path):
