@@ -119,6 +119,19 @@ def _target(cfg: MissionConfig, markers) -> tuple[str, int, float, object]:
     return dictionary, int(target_id), float(size), gt
 
 
+def _check_target(dictionary: str, target_id: int, size: float) -> None:
+    """Refuse a dictionary, id or marker size the detector would refuse (or never find) at the first image."""
+    from perception.aruco import ArucoConfig, ArucoError, dictionary_size
+
+    try:
+        ArucoConfig(dictionary=dictionary, marker_size=size)
+    except ArucoError as exc:
+        raise MissionError(f"target marker (dictionary {dictionary!r}, size {size!r} m): {exc}") from exc
+    n = dictionary_size(dictionary)
+    if not 0 <= target_id < n:
+        raise MissionError(f"target marker id {target_id} is not in {dictionary}: expected 0..{n - 1}")
+
+
 def _detector_factory(dictionary: str, size: float) -> Callable:
     from perception.aruco import ArucoConfig, ArucoDetector
     from perception.camera import CameraModel
@@ -154,6 +167,7 @@ def run_mission(cfg: MissionConfig, out: str | Path, progress: Callable[[str], N
     mcap = None
     try:
         dictionary, target_id, size, gt_marker = _target(cfg, world.markers)
+        _check_target(dictionary, target_id, size)
         tree_cfg = dataclasses.replace(
             cfg.tree, target_id=target_id, max_sim_time=cfg.max_sim_time, event_camera=cfg.event_camera
         )

@@ -73,3 +73,18 @@ def test_interrupted_run_still_writes_its_folder(tmp_path):
     assert json.loads((out / "summary.json").read_text())["reason"] == "interrupted"
     assert (out / "map.png").exists() and (out / "ticks.jsonl").exists()
     assert 0.9 <= s["sim_time_s"] <= 1.5
+
+
+@pytest.mark.parametrize(
+    "overrides, match",
+    [
+        ({"dictionary": "DICT_NOPE", "target_id": 7, "marker_size": 0.16}, "DICT_NOPE"),
+        ({"marker_size": -0.1}, "-0.1"),
+        ({"dictionary": "DICT_4X4_50", "target_id": 50, "marker_size": 0.16}, "id 50"),
+    ],
+)
+def test_bad_target_marker_is_refused_before_the_run(tmp_path, overrides, match):
+    out = tmp_path / "bad"
+    with pytest.raises(MissionError, match=match):
+        run_mission(MissionConfig(world="default", max_sim_time=5.0, **overrides), out)
+    assert not (out / "tree.txt").exists()  # refused before the tree was set up
