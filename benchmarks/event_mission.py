@@ -2,8 +2,8 @@
 
 Runs ``eventbot-mission`` in a world (default: the default world) once without and once with ``--event-camera`` and
 reports, for the event run, ``te_5`` (px), ``age_5``, the tracker's throughput (events per second of processing), the
-sensor's event rate, the tracker load (processing time / sim time of the events processed) and whether it keeps up;
-for both runs the real-time factor (wall and CPU). Last line: one JSON object.
+sensor's event rate, the tracker load (processing wall and CPU time / sim time of the events processed) and whether
+it keeps up (on CPU time); for both runs the real-time factor (wall and CPU). Last line: one JSON object.
 
     .venv/bin/python benchmarks/event_mission.py                 # default world, both runs
     .venv/bin/python benchmarks/event_mission.py --seeds 0 1 2 --world random --only-events
@@ -56,9 +56,12 @@ def main(argv=None) -> int:
                 "events",
                 "event_rate_hz",
                 "events_per_second",
+                "events_per_cpu_second",
                 "processing_time_s",
+                "processing_cpu_s",
                 "sim_time_of_events_s",
                 "tracker_load",
+                "tracker_load_cpu",
                 "keeps_up",
                 "tracker_backend",
             )
@@ -66,15 +69,25 @@ def main(argv=None) -> int:
         row["sensor"] = e.get("sensor")
         print(json.dumps(row), flush=True)
         rows.append(row)
-    te = [r["tracker"]["te_5"] for r in rows if r["tracker"]["te_5"] is not None]
+
+    def known(key: str) -> list:
+        """The runs' values of a tracker metric, without the runs that have none (no events, no tracks)."""
+        return [r["tracker"][key] for r in rows if r["tracker"].get(key) is not None]
+
+    def mean(vals: list) -> float | None:
+        return sum(vals) / len(vals) if vals else None
+
+    keeps = [r["tracker"]["keeps_up"] for r in rows]
     summary = {
         "world": a.world,
         "seeds": a.seeds,
-        "te_5_mean": sum(te) / len(te) if te else None,
-        "age_5_mean": sum(r["tracker"]["age_5"] or 0.0 for r in rows) / len(rows),
-        "keeps_up_all": all(r["tracker"]["keeps_up"] for r in rows),
-        "tracker_load_max": max(r["tracker"]["tracker_load"] for r in rows),
-        "events_per_second_mean": sum(r["tracker"]["events_per_second"] for r in rows) / len(rows),
+        "te_5_mean": mean(known("te_5")),
+        "age_5_mean": mean(known("age_5")),
+        "keeps_up_all": None if None in keeps else all(keeps),  # on the tracker's CPU time
+        "tracker_load_max": max(known("tracker_load"), default=None),
+        "tracker_load_cpu_max": max(known("tracker_load_cpu"), default=None),
+        "events_per_second_mean": mean(known("events_per_second")),
+        "events_per_cpu_second_mean": mean(known("events_per_cpu_second")),
         "rtf_events_mean": sum(r["events"]["real_time_factor"] for r in rows) / len(rows),
         "rtf_plain_mean": (
             None if a.only_events else sum(r["plain"]["real_time_factor"] for r in rows) / len(rows)
