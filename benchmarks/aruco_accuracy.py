@@ -205,14 +205,36 @@ def main(argv: list[str] | None = None) -> int:
         "cells": {f"{d}m_{a}deg": rows for (d, a), rows in cells.items()},
         "sequences": {f"{a}deg": rows for a, rows in seq.items()},
     }
-    (out / "results.json").write_text(json.dumps(doc, indent=1) + "\n")
-    print(json.dumps(summary))
+    (out / "results.json").write_text(json.dumps(_finite(doc), indent=1, allow_nan=False) + "\n")
+    print(json.dumps(_finite(summary), allow_nan=False))
     return 0
 
 
 def _agg(rows: list[dict], key: str, fn=np.max) -> float:
+    """fn of ``key`` over the rows with a detection; NaN when none (for the printed tables)."""
     vals = [r[key] for r in rows if r["found"]]
     return float(fn(vals)) if vals else float("nan")
+
+
+def _stat(rows: list[dict], key: str, fn=np.max) -> float | None:
+    """As :func:`_agg`, None when no row has a detection (null in the JSON)."""
+    v = _agg(rows, key, fn)
+    return v if np.isfinite(v) else None
+
+
+def _le(value: float | None, bound: float) -> bool:
+    return value is not None and value <= bound
+
+
+def _finite(obj):
+    """The object with every non-finite float replaced by None (JSON has no NaN)."""
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if np.isfinite(obj) else None
+    return obj
 
 
 def summarise(cells, seq) -> dict:
@@ -226,20 +248,20 @@ def summarise(cells, seq) -> dict:
         "detection_rate": float(np.mean([r["found"] for r in allrows])),
         "detection_rate_upto_3m": float(np.mean([r["found"] for r in within])),
         "false_ids": int(sum(r["false_ids"] for r in allrows + seqrows)),
-        "max_pos_err_pct_upto_3m": _agg(within, "pos_pct"),
-        "median_pos_err_pct_upto_3m": _agg(within, "pos_pct", np.median),
-        "max_angle_err_deg_upto_3m_45deg": _agg(within45, "ang"),
-        "median_angle_err_deg_upto_3m_45deg": _agg(within45, "ang", np.median),
-        "max_angle_err_deg_all": _agg(allrows, "ang"),
+        "max_pos_err_pct_upto_3m": _stat(within, "pos_pct"),
+        "median_pos_err_pct_upto_3m": _stat(within, "pos_pct", np.median),
+        "max_angle_err_deg_upto_3m_45deg": _stat(within45, "ang"),
+        "median_angle_err_deg_upto_3m_45deg": _stat(within45, "ang", np.median),
+        "max_angle_err_deg_all": _stat(allrows, "ang"),
         "flips_single_frame": int(sum(r.get("flip", False) for r in allrows)),
         "flips_single_frame_upto_3m": int(sum(r.get("flip", False) for r in within)),
         "sequence_frames": len(seqrows),
         "flips_sequence": int(sum(r.get("flip", False) for r in seqrows)),
         "flips_sequence_upto_3m": int(sum(r.get("flip", False) for r in seq3)),
-        "max_angle_err_deg_sequence_upto_3m_45deg": _agg(
+        "max_angle_err_deg_sequence_upto_3m_45deg": _stat(
             [r for a, rows in seq.items() if a <= 45 for r in rows if r["dist"] <= 3.0], "ang"
         ),
-        "max_angle_err_deg_upto_3m_15to45deg_without_flips": _agg(
+        "max_angle_err_deg_upto_3m_15to45deg_without_flips": _stat(
             [
                 r
                 for (d, a), rows in cells.items()
@@ -250,15 +272,15 @@ def summarise(cells, seq) -> dict:
             "ang",
         ),
         "max_angle_err_deg_upto_3m_by_angle": {
-            f"{a:.0f}": _agg(
+            f"{a:.0f}": _stat(
                 [r for (d, b), rows in cells.items() if d <= 3.0 and b == a for r in rows], "ang"
             )
             for a in ANGLES
         },
     }
     s["targets"] = {
-        "pos_err_le_2pct_upto_3m": s["max_pos_err_pct_upto_3m"] <= 2.0,
-        "angle_err_le_3deg_upto_45deg_3m": s["max_angle_err_deg_upto_3m_45deg"] <= 3.0,
+        "pos_err_le_2pct_upto_3m": _le(s["max_pos_err_pct_upto_3m"], 2.0),
+        "angle_err_le_3deg_upto_45deg_3m": _le(s["max_angle_err_deg_upto_3m_45deg"], 3.0),
         "no_flips_sequence": s["flips_sequence"] == 0,
         "no_flips_single_frame": s["flips_single_frame"] == 0,
     }
