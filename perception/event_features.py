@@ -53,7 +53,8 @@ class EventFeaturesConfig:
     # share of the window the near surface may fill at a corner on a depth edge, whose 3-D point is then taken on
     # the near surface; 1: all such corners (convex outline vertices fill ~1/3, T-junctions ~1/2, concave ~2/3)
     max_near_fraction: float = 1.0
-    max_depth: float = 12.0  # m: corners further away (or on the empty background) get no ground truth
+    # m: a corner gets no ground truth when any pixel within depth_window of it is farther (or background)
+    max_depth: float = 12.0
     occlusion_margin: float = 0.1  # relative: a gt point is hidden when the APS depth is this much nearer
     border: float = (
         2.0  # px: gt tracks end this close to the image edge (tracker.config default edge_distance)
