@@ -357,6 +357,7 @@ def _summary(success, reason, rec, slam, world, bb, gt_marker, standoff, wall, s
 
 
 def _jsonable(o):
+    """Plain JSON values; NaN and infinities (no SLAM pose yet, a zero CPU time) become None (null)."""
     if dataclasses.is_dataclass(o):
         return {k: _jsonable(v) for k, v in dataclasses.asdict(o).items()}
     if isinstance(o, dict):
@@ -364,10 +365,17 @@ def _jsonable(o):
     if isinstance(o, list | tuple):
         return [_jsonable(v) for v in o]
     if isinstance(o, np.ndarray):
-        return o.tolist()
+        return _jsonable(o.tolist())
     if isinstance(o, np.generic):
-        return o.item()
+        o = o.item()
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
     return o
+
+
+def _json(o, indent: int | None = None) -> str:
+    """Strict JSON (no NaN / Infinity tokens, which most parsers refuse)."""
+    return json.dumps(_jsonable(o), indent=indent, allow_nan=False)
 
 
 def _write_tree(root, out: Path) -> None:
@@ -391,11 +399,11 @@ def _write_tree(root, out: Path) -> None:
 
 
 def _write_outputs(out: Path, summary, resolved, rec, grid, bb, gt_marker, root) -> None:
-    (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2) + "\n", encoding="utf-8")
-    (out / "config.json").write_text(json.dumps(_jsonable(resolved), indent=2) + "\n", encoding="utf-8")
+    (out / "summary.json").write_text(_json(summary, indent=2) + "\n", encoding="utf-8")
+    (out / "config.json").write_text(_json(resolved, indent=2) + "\n", encoding="utf-8")
     with open(out / "ticks.jsonl", "w", encoding="utf-8") as f:
         for row in rec.ticks:
-            f.write(json.dumps(row) + "\n")
+            f.write(_json(row) + "\n")
     (out / "tree_final.txt").write_text(
         py_trees.display.unicode_tree(root, show_status=True) + "\n", encoding="utf-8"
     )

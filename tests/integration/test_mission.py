@@ -88,3 +88,42 @@ def test_bad_target_marker_is_refused_before_the_run(tmp_path, overrides, match)
     with pytest.raises(MissionError, match=match):
         run_mission(MissionConfig(world="default", max_sim_time=5.0, **overrides), out)
     assert not (out / "tree.txt").exists()  # refused before the tree was set up
+
+
+def _strict(text):
+    def refuse(token):
+        raise ValueError(f"non-standard JSON constant {token}")
+
+    return json.loads(text, parse_constant=refuse)
+
+
+def test_run_folder_json_is_strict_even_before_slam_has_a_pose(tmp_path):
+    out = tmp_path / "tiny"
+    run_mission(MissionConfig(world="default", max_sim_time=0.05), out)
+    s = _strict((out / "summary.json").read_text())
+    assert s["success"] is False
+    _strict((out / "config.json").read_text())
+    rows = [_strict(line) for line in (out / "ticks.jsonl").read_text().splitlines()]
+    assert rows[0]["pose"] == [None, None, None]  # the first tick comes before any odometry
+
+
+def test_summary_is_strict_json_when_slam_never_had_a_pose(tmp_path):
+    def interrupt(line):
+        if line.startswith("t="):  # the progress line of the first tick, before the first sim step
+            raise KeyboardInterrupt
+
+    out = tmp_path / "first"
+    run_mission(MissionConfig(world="default"), out, progress=interrupt)
+    s = _strict((out / "summary.json").read_text())
+    assert s["reason"] == "interrupted" and s["slam_drift_m"] is None
+
+
+def test_non_finite_numbers_are_written_as_null():
+    import numpy as np
+
+    from behaviors.mission import _json
+
+    text = _json(
+        {"a": float("nan"), "b": [np.inf, 1.5], "c": np.float64(-np.inf), "d": np.array([np.nan, 2.0])}
+    )
+    assert _strict(text) == {"a": None, "b": [None, 1.5], "c": None, "d": [None, 2.0]}
