@@ -3,7 +3,8 @@
 Runs ``eventbot-mission --world random --seed S`` for S in [first, first + n) with each camera profile and reports
 the success rate, sim time to detection and arrival, marker position error, standoff error and real-time factor.
 Each run's folder goes under --out (with --resume, runs whose summary.json exists are read instead of re-run).
-Last line: one JSON object.
+A run that raises counts as a failure with the exception as its reason ("crashes" in the report; no summary.json,
+so --resume runs it again). Last line: one JSON object.
 
     .venv/bin/python benchmarks/mission_success.py --n 20            # 40 missions, long on a shared machine
     .venv/bin/python benchmarks/mission_success.py --n 5 --profiles sim
@@ -32,6 +33,30 @@ def _stats(values) -> dict:
     }
 
 
+def _num(x, fmt: str, width: int = 0) -> str:
+    return f"{'-' if x is None else format(x, fmt):>{width}}"
+
+
+def _crashed(seed: int, prof: str, exc: BaseException) -> dict:
+    """The summary of a run that raised: a failure with the exception as its reason."""
+    return {
+        "success": False,
+        "crashed": True,
+        "reason": f"crashed: {type(exc).__name__}: {exc}",
+        "seed": seed,
+        "camera_profile": prof,
+        "sim_time_s": None,
+        "sim_time_to_detection": None,
+        "sim_time_to_arrival": None,
+        "marker_position_error_m": None,
+        "standoff_error_m": None,
+        "heading_error_deg": None,
+        "slam_drift_m": None,
+        "real_time_factor": None,
+        "real_time_factor_cpu": None,
+    }
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--n", type=int, default=20, help="number of random worlds (seeds first .. first + n - 1)")
@@ -55,15 +80,18 @@ def main(argv=None) -> int:
                 cfg = MissionConfig(
                     world="random", seed=seed, camera_profile=prof, max_sim_time=a.max_sim_time
                 )
-                s = run_mission(cfg, run_dir)
+                try:
+                    s = run_mission(cfg, run_dir)
+                except Exception as exc:  # one crashing world must not lose the others' results
+                    s = _crashed(seed, prof, exc)
             results[prof].append(s)
-            err = s.get("marker_position_error_m")
-            sto = s.get("standoff_error_m")
             print(
-                f"{prof:10s} seed {seed:3d}  {'OK  ' if s['success'] else 'FAIL'}  sim {s['sim_time_s']:6.1f} s  "
-                f"detect {s['sim_time_to_detection'] if s['sim_time_to_detection'] is not None else '-':>6}  "
-                f"marker err {err if err is None else round(err, 4)}  standoff err {sto if sto is None else round(sto, 4)}  "
-                f"RTF {s['real_time_factor']:.2f} (CPU {s.get('real_time_factor_cpu', float('nan')):.2f})  "
+                f"{prof:10s} seed {seed:3d}  {'OK  ' if s['success'] else 'FAIL'}  "
+                f"sim {_num(s.get('sim_time_s'), '.1f', 6)} s  "
+                f"detect {_num(s.get('sim_time_to_detection'), '.1f', 6)}  "
+                f"marker err {_num(s.get('marker_position_error_m'), '.4f')}  "
+                f"standoff err {_num(s.get('standoff_error_m'), '.4f')}  "
+                f"RTF {_num(s.get('real_time_factor'), '.2f')} (CPU {_num(s.get('real_time_factor_cpu'), '.2f')})  "
                 f"{'' if s['success'] else s['reason']}",
                 flush=True,
             )
@@ -73,20 +101,21 @@ def main(argv=None) -> int:
         report[prof] = {
             "runs": len(rs),
             "successes": len(ok),
+            "crashes": sum(bool(r.get("crashed")) for r in rs),
             "success_rate": len(ok) / len(rs) if rs else 0.0,
-            "sim_time_to_detection_s": _stats(r["sim_time_to_detection"] for r in rs),
+            "sim_time_to_detection_s": _stats(r.get("sim_time_to_detection") for r in rs),
             "sim_time_to_arrival_s": _stats(r["sim_time_to_arrival"] for r in ok),
             "marker_position_error_m": _stats(r["marker_position_error_m"] for r in ok),
             "abs_standoff_error_m": _stats(abs(r["standoff_error_m"]) for r in ok),
             "heading_error_deg": _stats(r["heading_error_deg"] for r in ok),
-            "slam_drift_m": _stats(r["slam_drift_m"] for r in rs),
-            "real_time_factor": _stats(r["real_time_factor"] for r in rs),
+            "slam_drift_m": _stats(r.get("slam_drift_m") for r in rs),
+            "real_time_factor": _stats(r.get("real_time_factor") for r in rs),
             "real_time_factor_cpu": _stats(r.get("real_time_factor_cpu") for r in rs),
             "failures": {r["seed"]: r["reason"] for r in rs if not r["success"]},
         }
         m = report[prof]
         print(
-            f"{prof}: {m['successes']}/{m['runs']} succeeded; marker error max {m['marker_position_error_m'].get('max')}, "
+            f"{prof}: {m['successes']}/{m['runs']} succeeded ({m['crashes']} crashed); marker error max {m['marker_position_error_m'].get('max')}, "
             f"|standoff error| max {m['abs_standoff_error_m'].get('max')}, RTF min {m['real_time_factor'].get('min')} (CPU {m['real_time_factor_cpu'].get('min')})"
         )
     print(json.dumps(report))
