@@ -3,14 +3,16 @@
 import numpy as np
 import py_trees
 import pytest
-from bt_fakes import ScriptedRobot
+from bt_fakes import KinematicRobot, ScriptedRobot, box
 from py_trees.common import Status
 
 import behaviors.navigation as navigation
 from behaviors.frontiers import CameraCoverage, inspection_targets
-from behaviors.navigation import InspectSurfaces
+from behaviors.navigation import ExploreFrontiers, InspectSurfaces
+from behaviors.nodes import SensorsToBlackboard
 from behaviors.planning import PlannerConfig, navigable_mask
 from perception.mapping import OccupancyGrid
+from perception.slam import ScanMatchingSlam
 
 BB = py_trees.blackboard.Blackboard
 
@@ -95,3 +97,39 @@ def test_inspect_fails_once_no_viewpoint_has_a_path(room_bb, monkeypatch):
     assert statuses[: n_ticks - 1] == [Status.RUNNING] * (n_ticks - 1)
     assert statuses[n_ticks - 1] == Status.FAILURE and "every reachable surface" in BB.get("/failure_reason")
     assert len(fake.goals) == len(targets)  # each tried once
+
+
+def test_explore_blacklists_a_frontier_without_progress_and_takes_the_next():
+    # a 30 m corridor, the robot in the middle: unknown beyond the lidar's cleared range at both ends
+    robot = KinematicRobot(box(0, 0, 30, 1.2), start=(15.0, 0.6, 0.0))
+    slam = ScanMatchingSlam(grid=OccupancyGrid.around((0, 0, 30, 1.2)), initial_pose=(15.0, 0.6, 0.0))
+    sensors = SensorsToBlackboard("s")
+    sensors.setup(robot=robot, slam=slam)
+    for _ in range(3):
+        tick(sensors)
+        robot.step()
+    tick(sensors)
+    ex = ExploreFrontiers("ex")
+    ex.setup(robot=robot)
+    statuses = []
+    first = None
+    for _ in range(200):
+        tick(sensors)
+        BB.set("/scan_points", np.array([[0.25, 0.0]]))  # always something right ahead, unseen by the map
+        statuses.append(tick(ex))
+        first = first if first is not None or ex.target is None else ex.target.copy()
+        if statuses[-1] != Status.RUNNING:
+            break
+        robot.step()
+    assert statuses[-1] == Status.FAILURE and BB.get("/stuck") is True and BB.get("/explored") is False
+    assert len(ex.blacklist) == 1  # the frontier it was stuck on (its goal moved a little as the map grew)
+    np.testing.assert_allclose(ex.blacklist[0], ex.target)
+    assert np.sign(ex.target[0] - 15.0) == np.sign(first[0] - 15.0)
+    assert abs(robot.pose[0] - 15.0) < 1e-9  # never drove into the obstacle
+    BB.set("/stuck", False)  # what Recover does
+    ex.stop(Status.INVALID)
+    tick(sensors)
+    assert tick(ex) == Status.RUNNING
+    assert ex.target is not None and np.sign(ex.target[0] - 15.0) == -np.sign(
+        first[0] - 15.0
+    )  # the other end
