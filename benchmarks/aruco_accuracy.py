@@ -13,6 +13,7 @@ default) shows what aliased edges cost. Detection time per frame (OpenCV on one 
 thread and wall-clock time, per frame the median of 25 calls, on ten frames.
 
     .venv/bin/python benchmarks/aruco_accuracy.py [--out out/aruco_accuracy] [--samples 3] [--supersample 3]
+        [--pose-points corners|pattern]
 
 Prints tables, writes ``aruco_accuracy_ss3.png``, ``aruco_accuracy_ss1.png`` and ``results.json`` to ``--out``; the
 last line is one JSON object.
@@ -159,11 +160,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--supersample", type=int, default=3, help="camera supersampling of the main sweep")
     ap.add_argument("--no-aliased", action="store_true", help="skip the second sweep at one sample per pixel")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--pose-points",
+        choices=("corners", "pattern"),
+        default=ArucoConfig.pose_points,
+        help="ArucoConfig.pose_points: IPPE on the 4 corners, or refined on the cell edges",
+    )
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
 
-    config = ArucoConfig(dictionary=DICT, marker_size=SIZE)
+    config = ArucoConfig(dictionary=DICT, marker_size=SIZE, pose_points=args.pose_points)
     worlds = [make_world(args.supersample)] + ([] if args.no_aliased else [make_world(1)])
     try:
         K = worlds[0].camera.K
@@ -184,6 +191,7 @@ def main(argv: list[str] | None = None) -> int:
 
     summary = summarise(cells, seq)
     summary["supersample"] = args.supersample
+    summary["pose_points"] = args.pose_points
     summary["cpu_ms_per_frame_median"] = timing["cpu_ms_median"]
     summary["cpu_ms_per_frame_max"] = timing["cpu_ms_max"]
     summary["wall_ms_per_frame_median"] = timing["wall_ms_median"]

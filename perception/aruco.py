@@ -7,6 +7,11 @@ when that error is decisively lower (``ArucoConfig.decisive_ratio`` and ``decisi
 sequence, the one whose rotation is closer to the previous pose of the same id (state the detector holds; :meth:`ArucoDetector.reset`
 clears it), and only failing that the lower error.
 
+With ``ArucoConfig.pose_points = "pattern"`` the chosen pose (and, when the corners did not decide, the other one) is
+then refined on sub-pixel points of every black/white cell boundary of the marker's own bit pattern
+(:func:`pattern_edges`, :func:`pattern_edge_points`, :func:`refine_pose_by_pattern`): four corners of a 20-60 px
+square pin the tilt of a square-on marker only to several degrees.
+
 Frames: ``T_cam_marker`` maps marker coordinates to the OpenCV camera frame (x right, y down, z forward). The marker
 frame is OpenCV's ArUco one: origin at the centre, x to the right and y up on the printed face, z out of the face.
 Corners are in OpenCV's order: top-left, top-right, bottom-right, bottom-left of the printed marker.
@@ -36,6 +41,13 @@ REFINEMENTS = {
     "contour": cv2.aruco.CORNER_REFINE_CONTOUR,
     "apriltag": cv2.aruco.CORNER_REFINE_APRILTAG,
 }
+
+
+POSE_POINTS = ("corners", "pattern")
+_PATTERN_MAX_TURN_DEG = 15.0  # a pattern refinement turning the IPPE rotation further than this is discarded
+# The other solution's edge residual (RMS px) must be below this fraction of the chosen one's to override it. Seen in
+# the simulator (1-2.5 m, 0-15 deg, 32 views): right/wrong residual ratios 0.22-0.87, never above 1.
+_PATTERN_DECISIVE_RATIO = 0.8
 
 
 class ArucoError(ValueError):
@@ -115,6 +127,12 @@ class ArucoConfig:
     detect_inverted: bool = False  # OpenCV detectInvertedMarker
     # OpenCV's default 3 px loses markers whose quiet zone reaches the image edge (seen in the simulator, 0.5 m)
     min_distance_to_border: int = 1
+    # Points the pose is fitted to: "corners" (the 4 outer corners, IPPE only) or "pattern" (the chosen IPPE pose then
+    # refined by Gauss-Newton on sub-pixel edge points of every black/white cell boundary of the marker's bit grid,
+    # quiet zone included; see benchmarks/aruco_accuracy.py for the figures).
+    pose_points: str = "corners"
+    # "pattern": cell boundaries are only sampled when a cell is at least this many pixels wide (profiles need room)
+    pattern_min_cell_px: float = 2.5
 
     def __post_init__(self) -> None:
         dictionary_id(self.dictionary)
@@ -130,6 +148,8 @@ class ArucoConfig:
             raise ArucoError(f"decisive_gap_px must be >= 0, got {self.decisive_gap_px}")
         if self.edge_iterations < 0:
             raise ArucoError(f"edge_iterations must be >= 0, got {self.edge_iterations}")
+        if self.pose_points not in POSE_POINTS:
+            raise ArucoError(f"unknown pose_points '{self.pose_points}'; valid: {', '.join(POSE_POINTS)}")
         if self.subpix_window < 1:
             raise ArucoError(f"subpix_window must be >= 1, got {self.subpix_window}")
 
@@ -162,7 +182,8 @@ class MarkerDetection:
     ambiguity_ratio: float | None = None  # chosen / other reprojection error: near 0 clear, near 1 ambiguous
     alternatives: tuple[PoseSolution, ...] = ()  # the other IPPE solution(s)
     # how the solution was chosen: "error" (lowest reprojection error, decisively or agreeing with the previous pose),
-    # "previous" (the previous pose of this id overrode the lower error), "error-ambiguous" (lowest error, no memory)
+    # "previous" (the previous pose of this id overrode the lower error), "error-ambiguous" (lowest error, no memory),
+    # "pattern" (pose_points "pattern": the other solution's clearly lower residual on the cell edges overrode)
     choice: str | None = None
     area: float = 0.0  # px^2
     min_side: float = 0.0  # px
@@ -305,6 +326,170 @@ def refine_corners_by_edges(
     return out
 
 
+def pattern_edges(dictionary: str, marker_id: int, marker_size: float) -> np.ndarray:
+    """The straight black/white boundaries of a marker's cell grid, quiet zone (white) included, one cell long each:
+    N x 2 x 3 marker-frame end points (metres, z = 0), oriented so that black is on the left of a -> b seen with
+    x right and y up (i.e. the right-hand normal of a -> b points into the white cell)."""
+    bits = marker_bits(dictionary) + 2
+    black = np.zeros((bits + 2, bits + 2), bool)  # with a one-cell white ring (the quiet zone)
+    black[1:-1, 1:-1] = generate_marker(dictionary, marker_id, bits) < 128  # one pixel per cell
+    cell = marker_size / bits
+    h = marker_size / 2.0
+
+    def xy(row: int, col: int) -> list[float]:  # grid vertex (row, col) of the marker's own grid, 0..bits
+        return [-h + col * cell, h - row * cell, 0.0]
+
+    segs = []
+    for r in range(bits + 1):  # horizontal line between grid rows r-1 and r (extended indices r, r+1)
+        for c in range(bits):
+            up, down = black[r, c + 1], black[r + 1, c + 1]
+            if up != down:  # a -> b along +x; black above (left of +x with y up) or swap
+                a, b = xy(r, c), xy(r, c + 1)
+                segs.append((a, b) if up else (b, a))
+    for c in range(bits + 1):  # vertical line between grid columns c-1 and c
+        for r in range(bits):
+            left, right = black[r + 1, c], black[r + 1, c + 1]
+            if left != right:  # a -> b along -y (downwards); its left (x right, y up) is +x
+                a, b = xy(r, c), xy(r + 1, c)
+                segs.append((a, b) if right else (b, a))
+    return np.array(segs, dtype=np.float64).reshape(-1, 2, 3)
+
+
+def edge_continuations(edges: np.ndarray) -> np.ndarray:
+    """N x 2 bools: whether segment i of :func:`pattern_edges` continues straight, with the same black side, past its
+    start a (column 0) and its end b (column 1)."""
+    key = np.round(edges[:, :, :2] * 1e6).astype(np.int64)
+    d = key[:, 1] - key[:, 0]
+    starts = {(tuple(k[0]), tuple(dd)) for k, dd in zip(key, d)}
+    ends = {(tuple(k[1]), tuple(dd)) for k, dd in zip(key, d)}
+    return np.array(
+        [[(tuple(k[0]), tuple(dd)) in ends, (tuple(k[1]), tuple(dd)) in starts] for k, dd in zip(key, d)]
+    )
+
+
+def pattern_edge_points(
+    gray: np.ndarray,
+    corners: np.ndarray,
+    edges: np.ndarray,
+    bits: int,
+    marker_size: float,
+    min_cell_px: float = 2.5,
+    max_per_cell: int = 6,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Sub-pixel points (N x 2 px) on the cell boundaries ``edges`` (:func:`pattern_edges`) and the index of the
+    boundary of each, found along normals predicted by the corners' homography; None when the cells along the
+    shortest side are narrower than ``min_cell_px`` or fewer than 12 points are found."""
+    c = np.asarray(corners, dtype=np.float64).reshape(4, 2)
+    sides = np.linalg.norm(np.roll(c, -1, axis=0) - c, axis=1)
+    cell_px = float(np.mean(sides)) / bits
+    if float(sides.min()) / bits < min_cell_px:  # cells too narrow along the shortest side
+        return None
+    g = gray if gray.dtype == np.float32 else gray.astype(np.float32)
+    obj4 = square_object_points(marker_size)
+    Hm = cv2.getPerspectiveTransform(obj4[:, :2].astype(np.float32), c.astype(np.float32)).astype(np.float64)
+
+    def img_of(XY: np.ndarray) -> np.ndarray:
+        q = np.column_stack([XY, np.ones(len(XY))]) @ Hm.T
+        return q[:, :2] / q[:, 2:3]
+
+    a_img, b_img = img_of(edges[:, 0, :2]), img_of(edges[:, 1, :2])
+    reach = float(np.clip(0.4 * cell_px, 0.75, 3.0))
+    # sample along each segment, stopping short of an end where the edge turns (blur bends the profile there);
+    # where the same edge continues in the next cell, sample up to the end
+    m = int(np.clip(0.8 * cell_px, 2, max_per_cell))
+    margin = float(np.clip(1.5 / cell_px, 0.25, 0.45))
+    cont = edge_continuations(edges)
+    lo_f = np.where(cont[:, 0], 0.0, margin)
+    hi_f = np.where(cont[:, 1], 1.0, 1.0 - margin)
+    fr = lo_f[:, None] + (hi_f - lo_f)[:, None] * ((np.arange(m) + 0.5) / m)[None, :]  # S x m
+    step = 0.25
+    offs = np.arange(-reach, reach + 1e-9, step)
+    d = b_img - a_img
+    d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+    n = np.column_stack(
+        [-d[:, 1], d[:, 0]]
+    )  # image left of a -> b (y down): the white side (marker y up flips)
+    base = a_img[:, None, :] + fr[:, :, None] * (b_img - a_img)[:, None, :]  # S x m x 2
+    prof_pts = base[:, :, None, :] + offs[None, None, :, None] * n[:, None, None, :]  # S x m x O x 2
+    S = len(edges)
+    flat = prof_pts.reshape(S * m, len(offs), 2).astype(np.float32)
+    prof = cv2.remap(g, flat[..., 0], flat[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    lo, hi = prof[:, 0], prof[:, -1]
+    mid = 0.5 * (lo + hi)
+    above = prof >= mid[:, None]
+    j = np.clip(np.argmax(above, axis=1), 1, len(offs) - 1)
+    rows = np.arange(len(prof))
+    ok = (hi - lo > 10.0) & above[rows, j] & ~above[rows, j - 1] & (above.sum(axis=1) == len(offs) - j)
+    # the edge where a step of the same area would be (first moment): unlike the half-way crossing of the
+    # interpolated profile, it does not depend on the edge's sub-pixel phase
+    u = np.clip((prof - lo[:, None]) / np.maximum(hi - lo, 1e-6)[:, None], 0.0, 1.0)
+    area = step * (u[:, 1:-1].sum(axis=1) + 0.5 * (u[:, 0] + u[:, -1]))
+    s_off = offs[-1] - area
+    nn = np.repeat(n, m, axis=0)
+    found = base.reshape(-1, 2) + s_off[:, None] * nn
+    seg = np.repeat(np.arange(S), m)
+    if int(ok.sum()) < 12:
+        return None
+    return found[ok], seg[ok]
+
+
+def refine_pose_by_pattern(
+    points: np.ndarray,
+    seg: np.ndarray,
+    edges: np.ndarray,
+    camera: CameraModel,
+    rvec: np.ndarray,
+    tvec: np.ndarray,
+    iterations: int = 6,
+) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """Pose (rvec, tvec) refined from ``rvec``/``tvec`` by robust Gauss-Newton on the distances of the edge points
+    (:func:`pattern_edge_points`) to their projected boundaries, with one more unknown: the apparent growth of
+    the black cells (px). Returns (rvec, tvec, RMS point-to-line residual px) or None."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    f = float(camera.K[0, 0])
+    und = cv2.undistortPoints(pts.reshape(-1, 1, 2), camera.K, camera.dist).reshape(-1, 2)
+    seg = np.asarray(seg, dtype=np.intp)
+    ends = edges[:, :, :3].reshape(-1, 3)  # the boundaries' end points, projected once per evaluation
+
+    def residuals(X: np.ndarray) -> np.ndarray:
+        """Residuals (k x N px) for k parameter vectors at once (the finite-difference Jacobian in one pass)."""
+        R = np.stack([cv2.Rodrigues(x[:3])[0] for x in X])
+        P = np.einsum("kij,nj->kni", R, ends) + X[:, None, 3:6]
+        ab = (P[..., :2] / P[..., 2:3]).reshape(len(X), -1, 2, 2)
+        dd = ab[:, :, 1] - ab[:, :, 0]
+        nrm = (
+            np.stack([-dd[..., 1], dd[..., 0]], axis=-1)
+            / np.maximum(np.hypot(dd[..., 0], dd[..., 1]), 1e-12)[..., None]
+        )
+        off = np.sum(nrm * ab[:, :, 0], axis=-1)  # line: nrm . p = off
+        return f * (np.sum(und[None] * nrm[:, seg], axis=-1) - off[:, seg]) - X[:, 6:7]
+
+    # x: rvec, tvec, and the apparent growth of the black cells (px, towards white: blur, gamma, texture filtering)
+    x = np.concatenate([np.asarray(rvec, float).reshape(3), np.asarray(tvec, float).reshape(3), [0.0]])
+    w = np.ones(len(pts))
+    for it in range(iterations):
+        h = np.full(7, 1e-6)
+        h[3:6] *= max(abs(x[5]), 1e-3)
+        rr = residuals(np.vstack([x, x + np.diag(h)]))
+        r = rr[0]
+        J = ((rr[1:] - r) / h[:, None]).T
+        if it >= 1:  # Huber weights after the first step
+            scale = max(1.4826 * float(np.median(np.abs(r))), 0.05)
+            w = np.minimum(1.0, 2.5 * scale / np.maximum(np.abs(r), 1e-12))
+        Jw = J * w[:, None]
+        try:
+            step_x = np.linalg.solve(Jw.T @ J + 1e-9 * np.eye(7), -(Jw.T @ r))
+        except np.linalg.LinAlgError:
+            return None
+        x = x + step_x
+        if np.abs(step_x[:3]).max() < 1e-6:
+            break
+    r = residuals(x[None])[0]
+    if not np.all(np.isfinite(x)):
+        return None
+    return x[:3].copy(), x[3:6].copy(), float(np.sqrt(np.mean(r**2)))
+
+
 def _to_gray(image: np.ndarray) -> np.ndarray:
     img = np.asarray(image)
     if img.dtype != np.uint8:
@@ -339,6 +524,7 @@ class ArucoDetector:
             square_object_points(config.marker_size) if config.marker_size is not None else None
         )
         self._previous: dict[int, tuple[float | None, np.ndarray]] = {}  # id -> (t, R_cam_marker)
+        self._pattern_edges: dict[int, np.ndarray] = {}  # id -> pattern_edges(...)
 
     @property
     def can_estimate_pose(self) -> bool:
@@ -361,7 +547,8 @@ class ArucoDetector:
         if ids is None or len(ids) == 0:
             return []
         out = []
-        g = gray.astype(np.float32) if self.config.edge_refinement else gray
+        pattern = self.config.pose_points == "pattern" and self.can_estimate_pose
+        g = gray.astype(np.float32) if (self.config.edge_refinement or pattern) else gray
         for c, mid in sorted(zip(corners_list, ids.reshape(-1)), key=lambda p: int(p[1])):
             corners = np.asarray(c, dtype=np.float64).reshape(4, 2)
             if self.config.edge_refinement:
@@ -370,8 +557,72 @@ class ArucoDetector:
             _, min_side, skew = quad_shape(corners)
             if min_side < self.config.min_side_px or skew > self.config.max_skew_deg:
                 continue
-            out.append(self.from_corners(int(mid), corners, t))
+            det = self.from_corners(int(mid), corners, t)
+            if pattern and det.has_pose:
+                det = self._refine_by_pattern(g, det)
+            out.append(det)
         return out
+
+    def _refine_by_pattern(self, g: np.ndarray, det: MarkerDetection) -> MarkerDetection:
+        """Both IPPE poses refined on the marker's cell edges (:func:`refine_pose_by_pattern`). A refinement that
+        fails or turns its rotation further than ``_PATTERN_MAX_TURN_DEG`` (left its basin) keeps the IPPE pose.
+        When the 4-corner errors did not decide (choice not decisive), the other solution wins if its edge residual
+        is below ``_PATTERN_DECISIVE_RATIO`` times the chosen one's (choice "pattern")."""
+        edges = self._pattern_edges.get(det.id)
+        if edges is None:
+            edges = pattern_edges(self.config.dictionary, det.id, self.config.marker_size)
+            self._pattern_edges[det.id] = edges
+        cands = [
+            PoseSolution(det.rvec, det.tvec, det.T_cam_marker, det.reprojection_error),
+            *det.alternatives,
+        ]
+        gap = min((a.reprojection_error for a in det.alternatives), default=np.inf) - det.reprojection_error
+        decisive = (
+            det.choice == "error"
+            and (det.ambiguity_ratio or 0.0) < self.config.decisive_ratio
+            and gap > self.config.decisive_gap_px
+        )
+        if decisive:
+            cands = cands[:1]  # the corners decided: only the chosen pose is refined
+        found = pattern_edge_points(
+            g, det.corners, edges, self._bits, self.config.marker_size, self.config.pattern_min_cell_px
+        )
+        if found is None:
+            return det
+        refined: list[tuple[PoseSolution, float]] = []
+        for sol in cands:
+            res = refine_pose_by_pattern(found[0], found[1], edges, self.camera, sol.rvec, sol.tvec)
+            if res is None:
+                refined.append((sol, np.inf))
+                continue
+            rvec, tvec, rms = res[0], res[1], res[2]
+            R = cv2.Rodrigues(rvec)[0]
+            if rotation_angle_deg(R, sol.T_cam_marker[:3, :3]) > _PATTERN_MAX_TURN_DEG or tvec[2] <= 0:
+                refined.append((sol, np.inf))
+                continue
+            T = np.eye(4)
+            T[:3, :3], T[:3, 3] = R, tvec
+            proj = cv2.projectPoints(self._object_points, rvec, tvec, self.camera.K, self.camera.dist)[0]
+            err = float(np.sqrt(np.mean(np.sum((proj.reshape(4, 2) - det.corners) ** 2, axis=1))))
+            refined.append((PoseSolution(rvec, tvec, T, err), rms))
+        if not np.isfinite(refined[0][1]):
+            return det
+        k, choice = 0, det.choice
+        for i in range(1, len(refined)):
+            if refined[i][1] < _PATTERN_DECISIVE_RATIO * refined[k][1]:
+                k, choice = i, "pattern"
+        best = refined[k][0]
+        others = tuple(r[0] for i, r in enumerate(refined) if i != k) if not decisive else det.alternatives
+        self._previous[det.id] = (det.t, best.T_cam_marker[:3, :3].copy())
+        return dataclasses.replace(
+            det,
+            rvec=best.rvec,
+            tvec=best.tvec,
+            T_cam_marker=best.T_cam_marker,
+            reprojection_error=best.reprojection_error,
+            alternatives=others,
+            choice=choice,
+        )
 
     def from_corners(self, marker_id: int, corners: np.ndarray, t: float | None = None) -> MarkerDetection:
         """A detection (with pose when possible) from given corners (4 x 2, TL TR BR BL); updates the pose memory."""

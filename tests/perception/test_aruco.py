@@ -12,6 +12,7 @@ from perception.aruco import (
     dictionary_id,
     generate_marker,
     marker_bits,
+    pattern_edges,
     quad_shape,
     rotation_angle_deg,
     square_object_points,
@@ -336,3 +337,57 @@ def test_quad_shape_known_answers():
     # a 40 x 10 rectangle: shortest side 10, no skew
     area, min_side, skew = quad_shape(np.array([[0.0, 0.0], [40.0, 0.0], [40.0, 10.0], [0.0, 10.0]]))
     assert (area, min_side) == pytest.approx((400.0, 10.0)) and skew == pytest.approx(0.0, abs=1e-9)
+
+
+def test_pattern_edges_of_marker_7_known_answer():
+    """DICT_ARUCO_ORIGINAL id 7 (7 x 7 cells with the border): 28 outer border/quiet-zone segments and 22 inner ones,
+    each one cell long with its black cell on the left (x right, y up)."""
+    edges = pattern_edges("DICT_ARUCO_ORIGINAL", 7, SIZE)
+    cell, h = SIZE / 7, SIZE / 2
+    assert edges.shape == (50, 2, 3)
+    np.testing.assert_allclose(np.linalg.norm(edges[:, 1] - edges[:, 0], axis=1), cell)
+    on_outline = np.all(np.isclose(np.abs(edges[:, :, :2]), h).any(axis=2), axis=1)
+    on_outline &= np.isclose(edges[:, 0, :2], edges[:, 1, :2]).any(axis=1)  # both ends on the same outer side
+    assert int(on_outline.sum()) == 28
+    bits = generate_marker("DICT_ARUCO_ORIGINAL", 7, 7) < 128  # row 0 at the top: y = h
+    d = edges[:, 1, :2] - edges[:, 0, :2]
+    mid = 0.5 * (edges[:, 0, :2] + edges[:, 1, :2])
+    left = np.column_stack([-d[:, 1], d[:, 0]]) / cell
+    for side, want_black in ((0.5, True), (-0.5, False)):
+        p = mid + side * cell * left
+        col, row = np.floor((p[:, 0] + h) / cell).astype(int), np.floor((h - p[:, 1]) / cell).astype(int)
+        inside = (row >= 0) & (row < 7) & (col >= 0) & (col < 7)
+        black = np.zeros(len(p), bool)
+        black[inside] = bits[row[inside], col[inside]]  # outside the marker: the white quiet zone
+        assert np.all(black == want_black)
+    # the white data cell at row 1, column 1 meets the border above it: a segment along +x at y = h - cell
+    want = np.array([[-h + cell, h - cell, 0.0], [-h + 2 * cell, h - cell, 0.0]])
+    assert np.any(np.all(np.isclose(edges, want), axis=(1, 2)))
+
+
+@pytest.mark.parametrize("dist", [1.5, 1.75])
+def test_pattern_points_fix_the_square_on_tilt(dist):
+    """Square-on, 3 x 3 samples per pixel: the 4 corners leave the tilt off by more than 3 degrees; the pose refined
+    on the cell edges is within 2 degrees and 1 % of the distance."""
+    T = pose(dist, x=0.05, y=0.15)
+    img = render_marker_view("DICT_ARUCO_ORIGINAL", 7, SIZE, K, T, W, H, supersample=3)
+    corners = ArucoDetector(ArucoConfig(marker_size=SIZE), CAM).detect(img)[0]
+    pattern = ArucoDetector(ArucoConfig(marker_size=SIZE, pose_points="pattern"), CAM).detect(img)[0]
+    assert rotation_angle_deg(corners.T_cam_marker[:3, :3], T[:3, :3]) > 3.0
+    assert rotation_angle_deg(pattern.T_cam_marker[:3, :3], T[:3, :3]) <= 2.0
+    assert np.linalg.norm(pattern.tvec - T[:3, 3]) <= 0.01 * dist
+    np.testing.assert_allclose(pattern.T_cam_marker[:3, :3], cv2.Rodrigues(pattern.rvec)[0], atol=1e-9)
+    assert len(pattern.alternatives) == 1 and pattern.reprojection_error < 0.5
+
+
+def test_pattern_points_at_15_degrees():
+    """15 degrees off the normal at 2 m: the 4 corners give 2.4 degrees, the cell edges under 1 degree."""
+    T = pose(2.0, yaw_deg=15.0, x=0.1)
+    img = render_marker_view("DICT_ARUCO_ORIGINAL", 7, SIZE, K, T, W, H, supersample=3)
+    c = ArucoDetector(ArucoConfig(marker_size=SIZE), CAM).detect(img)[0]
+    d = ArucoDetector(ArucoConfig(marker_size=SIZE, pose_points="pattern"), CAM).detect(img)[0]
+    assert rotation_angle_deg(c.T_cam_marker[:3, :3], T[:3, :3]) > 2.0
+    assert rotation_angle_deg(d.T_cam_marker[:3, :3], T[:3, :3]) <= 1.0
+    assert rotation_angle_deg(d.alternatives[0].T_cam_marker[:3, :3], T[:3, :3]) > 10.0
+    with pytest.raises(ArucoError, match="pose_points"):
+        ArucoConfig(pose_points="edges")
