@@ -613,16 +613,7 @@ class ArucoDetector:
                 k, choice = i, "pattern"
         best = refined[k][0]
         others = tuple(r[0] for i, r in enumerate(refined) if i != k) if not decisive else det.alternatives
-        self._previous[det.id] = (det.t, best.T_cam_marker[:3, :3].copy())
-        return dataclasses.replace(
-            det,
-            rvec=best.rvec,
-            tvec=best.tvec,
-            T_cam_marker=best.T_cam_marker,
-            reprojection_error=best.reprojection_error,
-            alternatives=others,
-            choice=choice,
-        )
+        return self._adopt_pose(det, best, others, choice)
 
     def from_corners(self, marker_id: int, corners: np.ndarray, t: float | None = None) -> MarkerDetection:
         """A detection (with pose when possible) from given corners (4 x 2, TL TR BR BL); updates the pose memory."""
@@ -680,17 +671,21 @@ class ArucoDetector:
                 k = int(np.argmin(angles))
                 if angles[k] <= cfg.track_max_angle_deg:
                     best, choice = sols[k], ("error" if k == 0 else "previous")
-        self._previous[det.id] = (det.t, best.T_cam_marker[:3, :3].copy())
         others = tuple(s for s in sols if s is not best)
         other_err = others[0].reprojection_error if others else 0.0
         amb = float(best.reprojection_error / other_err) if other_err > 0 else (1.0 if others else 0.0)
+        return self._adopt_pose(det, best, others, choice, ambiguity_ratio=amb)
+
+    def _adopt_pose(self, det: MarkerDetection, best: PoseSolution, others: tuple, choice: str, **extra):
+        """``det`` with the pose ``best`` (remembered for this id's next ambiguity decision)."""
+        self._previous[det.id] = (det.t, best.T_cam_marker[:3, :3].copy())
         return dataclasses.replace(
             det,
             rvec=best.rvec,
             tvec=best.tvec,
             T_cam_marker=best.T_cam_marker,
             reprojection_error=best.reprojection_error,
-            ambiguity_ratio=amb,
             alternatives=others,
             choice=choice,
+            **extra,
         )
