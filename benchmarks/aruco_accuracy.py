@@ -1,21 +1,26 @@
 """ArUco pose accuracy in the simulator: a 0.15 m marker seen from 0.5-4 m and 0-60 degrees.
 
 A ``sim.world.World`` holds one marker box carrying a 0.15 m DICT_ARUCO_ORIGINAL marker (3 cm quiet zone); its camera
-(640 x 480, 60 degree vertical field of view, pybullet's TinyRenderer, ``Camera.render``) is placed at the marker's
-height, at each distance and viewing angle (between the marker's normal and the line of sight), aimed off-centre so
-the marker lands anywhere in the middle half of the image. ``perception.aruco.ArucoDetector`` runs on each frame.
-Per cell: detection rate, position error (% of the distance), rotation error (degrees), flips (the chosen IPPE
-solution is more than 5 degrees further from the truth than the other one). Two modes: single frames (the detector's
-memory reset before each frame), and sequences (for each angle the camera backs away from 0.5 m to 4 m in 10 cm steps
-at 30 Hz, the marker about (80, 40) px off the image centre, memory kept). The main sweep uses the camera's 3 x 3
-supersampling (pixels integrate light, as a sensor's do); a second sweep at one sample per pixel (the camera's
-default) shows what aliased edges cost. Detection time per frame (OpenCV on one thread): CPU time of the calling
-thread and wall-clock time, per frame the median of 25 calls, on ten frames.
+(640 x 480, 60 degree vertical field of view, ``Camera.render``; the project's rasteriser by default, whose textures
+are area-sampled over each pixel's footprint as a sensor integrates light, or pybullet's TinyRenderer with
+``--renderer tiny``, which point-samples the nearest texel) is placed at the marker's height, at each distance and
+viewing angle (between the marker's normal and the line of sight), aimed off-centre so the marker lands anywhere in
+the middle half of the image. ``perception.aruco.ArucoDetector`` runs on each frame. Per cell: detection rate,
+position error (% of the distance), rotation error (degrees), flips (the chosen IPPE solution is more than 5 degrees
+further from the truth than the other one). Two modes: single frames (the detector's memory reset before each
+frame), and sequences (for each angle the camera backs away from 0.5 m to 4 m in 10 cm steps at 30 Hz, the marker
+about (80, 40) px off the image centre, memory kept). Square-on is the hard case: with the line of sight along the
+marker's normal a tilt of 3 degrees moves the corners of a 0.15 m marker at 3 m by about 0.015 px.
+
+The main sweep: 3 x 3 samples per pixel and Gaussian read noise of ``--noise`` grey levels (2 by default, seeded)
+added to every frame, as a sensor's frames carry; a second sweep at one sample per pixel without noise (the sim
+camera's defaults). Detection time per frame (OpenCV on one thread): CPU time of the calling thread and wall-clock
+time, per frame the median of 25 calls, on ten frames.
 
     .venv/bin/python benchmarks/aruco_accuracy.py [--out out/aruco_accuracy] [--samples 3] [--supersample 3]
-        [--pose-points corners|pattern]
+        [--noise 2] [--renderer raster|tiny] [--pose-points pattern|corners] [--no-second]
 
-Prints tables, writes ``aruco_accuracy_ss3.png``, ``aruco_accuracy_ss1.png`` and ``results.json`` to ``--out``; the
+Prints tables, writes ``aruco_accuracy_main.png``, ``aruco_accuracy_ss1.png`` and ``results.json`` to ``--out``; the
 last line is one JSON object.
 """
 
@@ -43,7 +48,7 @@ FLIP_MARGIN_DEG = 5.0
 MARKER_HEIGHT = 0.3  # m, about the robot camera's height
 
 
-def make_world(supersample: int) -> World:
+def make_world(supersample: int, renderer: str = "raster") -> World:
     box = MarkerBox(
         x=0.0,
         y=0.0,
@@ -51,7 +56,10 @@ def make_world(supersample: int) -> World:
         markers=(MarkerSpec(DICT, MARKER_ID, SIZE, face="-x", height=MARKER_HEIGHT, quiet_zone=0.03),),
     )
     spec = WorldSpec(name="aruco-benchmark", marker_boxes=(box,), robot_start=(8.0, 8.0, 0.0))
-    return World(spec, camera=CameraConfig(width=W, height=H, vfov_deg=VFOV, supersample=supersample))
+    return World(
+        spec,
+        camera=CameraConfig(width=W, height=H, vfov_deg=VFOV, supersample=supersample, renderer=renderer),
+    )
 
 
 def camera_pose(T_world_marker: np.ndarray, dist: float, angle_deg: float, aim: np.ndarray) -> np.ndarray:
@@ -88,15 +96,20 @@ def measure(det: ArucoDetector, bgr: np.ndarray, T_true: np.ndarray, t: float | 
     }
 
 
-def sweep(world: World, det: ArucoDetector, samples: int, seed: int):
-    """Single frames over the (distance, angle) grid, then one sequence per angle (0.5 -> 4 m, 0.1 m steps)."""
+def sweep(world: World, det: ArucoDetector, samples: int, seed: int, noise: float = 0.0):
+    """Single frames over the (distance, angle) grid, then one sequence per angle (0.5 -> 4 m, 0.1 m steps);
+    ``noise``: standard deviation (grey levels) of the Gaussian noise added to each frame."""
     rng = np.random.default_rng(seed)
+    noise_rng = np.random.default_rng(seed + 1)  # the views stay the same whatever the noise
     T_wm = world.markers[0].T_world_marker
     centre, right, up = T_wm[:3, 3], T_wm[:3, 0], T_wm[:3, 1]
     f = world.camera.K[0, 0]
 
     def frame(T_wc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         rgb, _ = world.camera.render(T_wc)
+        if noise > 0:
+            grey_noise = noise_rng.normal(0.0, noise, rgb.shape[:2])[:, :, None]
+            rgb = np.clip(np.rint(rgb + grey_noise), 0, 255).astype(np.uint8)
         return np.ascontiguousarray(rgb[:, :, ::-1]), np.linalg.inv(T_wc) @ T_wm
 
     cells: dict[tuple[float, float], list[dict]] = {}
@@ -158,7 +171,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default="out/aruco_accuracy")
     ap.add_argument("--samples", type=int, default=3, help="views per (distance, angle) cell")
     ap.add_argument("--supersample", type=int, default=3, help="camera supersampling of the main sweep")
-    ap.add_argument("--no-aliased", action="store_true", help="skip the second sweep at one sample per pixel")
+    ap.add_argument(
+        "--noise", type=float, default=2.0, help="grey-level noise std of the main sweep's frames"
+    )
+    ap.add_argument(
+        "--renderer", choices=("raster", "tiny"), default="raster", help="the sim camera's renderer"
+    )
+    ap.add_argument(
+        "--no-second",
+        "--no-aliased",
+        dest="no_second",
+        action="store_true",
+        help="skip the second sweep (one sample per pixel, no noise)",
+    )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument(
         "--pose-points",
@@ -171,12 +196,13 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
 
     config = ArucoConfig(dictionary=DICT, marker_size=SIZE, pose_points=args.pose_points)
-    worlds = [make_world(args.supersample)] + ([] if args.no_aliased else [make_world(1)])
+    worlds = [make_world(args.supersample, args.renderer)]
+    worlds += [] if args.no_second else [make_world(1, args.renderer)]
     try:
         K = worlds[0].camera.K
         camera = CameraModel.from_projection_matrix(projection_matrix(K, W, H), W, H)  # the renderer's camera
         det = ArucoDetector(config, camera)
-        cells, seq = sweep(worlds[0], det, args.samples, args.seed)
+        cells, seq = sweep(worlds[0], det, args.samples, args.seed, args.noise)
         T_wm = worlds[0].markers[0].T_world_marker
         timing_frames = [
             np.ascontiguousarray(worlds[0].camera.render(camera_pose(T_wm, d, a, T_wm[:3, 3]))[0][:, :, ::-1])
@@ -184,7 +210,7 @@ def main(argv: list[str] | None = None) -> int:
             for a in (0.0, 45.0)
         ]
         timing = time_detection(det, timing_frames)
-        aliased = sweep(worlds[1], det, args.samples, args.seed) if len(worlds) > 1 else None
+        second = sweep(worlds[1], det, args.samples, args.seed) if len(worlds) > 1 else None
     finally:
         for w in worlds:
             w.close()
@@ -192,20 +218,22 @@ def main(argv: list[str] | None = None) -> int:
     summary = summarise(cells, seq)
     summary["supersample"] = args.supersample
     summary["pose_points"] = args.pose_points
+    summary["noise"] = args.noise
+    summary["renderer"] = args.renderer
     summary["cpu_ms_per_frame_median"] = timing["cpu_ms_median"]
     summary["cpu_ms_per_frame_max"] = timing["cpu_ms_max"]
     summary["wall_ms_per_frame_median"] = timing["wall_ms_median"]
     summary["wall_ms_per_frame_max"] = timing["wall_ms_max"]
     summary["targets"]["le_10ms_per_frame"] = timing["cpu_ms_max"] <= 10.0
-    label = f"{args.supersample}x{args.supersample} samples per pixel"
-    print(f"== camera at {label}, averaged")
+    label = f"{args.renderer}, {args.supersample}x{args.supersample} samples per pixel, noise {args.noise:g}"
+    print(f"== camera: {label}")
     print_table(cells, seq)
-    plot(cells, seq, out / f"aruco_accuracy_ss{args.supersample}.png", label)
-    if aliased is not None:
-        print("== camera at 1 sample per pixel (the sim camera's default: aliased edges)")
-        print_table(*aliased)
-        plot(*aliased, out / "aruco_accuracy_ss1.png", "1 sample per pixel")
-        summary["aliased"] = {k: v for k, v in summarise(*aliased).items() if k != "targets"}
+    plot(cells, seq, out / "aruco_accuracy_main.png", label)
+    if second is not None:
+        print(f"== camera: {args.renderer}, 1 sample per pixel, no noise (the sim camera's defaults)")
+        print_table(*second)
+        plot(*second, out / "aruco_accuracy_ss1.png", f"{args.renderer}, 1 sample per pixel, no noise")
+        summary["one_sample_no_noise"] = {k: v for k, v in summarise(*second).items() if k != "targets"}
     doc = {
         "summary": summary,
         "config": config.__dict__,
@@ -261,6 +289,9 @@ def summarise(cells, seq) -> dict:
         "max_angle_err_deg_upto_3m_45deg": _stat(within45, "ang"),
         "median_angle_err_deg_upto_3m_45deg": _stat(within45, "ang", np.median),
         "max_angle_err_deg_all": _stat(allrows, "ang"),
+        "max_angle_err_deg_upto_45deg_all_distances": _stat(
+            [r for (d, a), rows in cells.items() if a <= 45.0 for r in rows], "ang"
+        ),
         "flips_single_frame": int(sum(r.get("flip", False) for r in allrows)),
         "flips_single_frame_upto_3m": int(sum(r.get("flip", False) for r in within)),
         "sequence_frames": len(seqrows),
@@ -279,6 +310,12 @@ def summarise(cells, seq) -> dict:
             ],
             "ang",
         ),
+        "max_angle_err_deg_by_distance_upto_45deg": {
+            f"{d:.1f}": _stat(
+                [r for (e, a), rows in cells.items() if e == d and a <= 45.0 for r in rows], "ang"
+            )
+            for d in DISTANCES
+        },
         "max_angle_err_deg_upto_3m_by_angle": {
             f"{a:.0f}": _stat(
                 [r for (d, b), rows in cells.items() if d <= 3.0 and b == a for r in rows], "ang"
@@ -348,7 +385,7 @@ def plot(cells, seq, path: Path, label: str) -> None:
         ax.set_xlabel("distance (m)")
         ax.grid(alpha=0.3)
     axes[0].legend(title="view angle")
-    fig.suptitle(f"{DICT} {SIZE} m marker, sim camera {W}x{H} {VFOV:.0f} deg vFOV (TinyRenderer), {label}")
+    fig.suptitle(f"{DICT} {SIZE} m marker, sim camera {W}x{H} {VFOV:.0f} deg vFOV, {label}")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -48,6 +48,10 @@ _PATTERN_MAX_TURN_DEG = 15.0  # a pattern refinement turning the IPPE rotation f
 # The other solution's edge residual (RMS px) must be below this fraction of the chosen one's to override it. Seen in
 # the simulator (1-2.5 m, 0-15 deg, 32 views): right/wrong residual ratios 0.22-0.87, never above 1.
 _PATTERN_DECISIVE_RATIO = 0.8
+# ... and below this fraction when the chosen one is also the one consistent with the previous pose of the same id:
+# at range both mirrored poses fit the edges almost equally (the planar ambiguity is the whole plane's, not only its
+# corners'), so a frame's residuals must be clearly better to overturn the sequence.
+_PATTERN_TRACKED_RATIO = 0.5
 
 
 class ArucoError(ValueError):
@@ -127,12 +131,13 @@ class ArucoConfig:
     detect_inverted: bool = False  # OpenCV detectInvertedMarker
     # OpenCV's default 3 px loses markers whose quiet zone reaches the image edge (seen in the simulator, 0.5 m)
     min_distance_to_border: int = 1
-    # Points the pose is fitted to: "corners" (the 4 outer corners, IPPE only) or "pattern" (the chosen IPPE pose then
-    # refined by Gauss-Newton on sub-pixel edge points of every black/white cell boundary of the marker's bit grid,
-    # quiet zone included; see benchmarks/aruco_accuracy.py for the figures).
-    pose_points: str = "corners"
+    # Points the pose is fitted to: "pattern" (the IPPE pose refined by Gauss-Newton on sub-pixel edge points of every
+    # black/white cell boundary of the marker's bit grid, quiet zone included: about 25x the points, which is what
+    # pins the tilt of a marker seen square-on at range) or "corners" (IPPE on the 4 outer corners only). Markers
+    # whose cells are narrower than pattern_min_cell_px fall back to the corners. Figures: benchmarks/aruco_accuracy.py.
+    pose_points: str = "pattern"
     # "pattern": cell boundaries are only sampled when a cell is at least this many pixels wide (profiles need room)
-    pattern_min_cell_px: float = 2.5
+    pattern_min_cell_px: float = 2.0
 
     def __post_init__(self) -> None:
         dictionary_id(self.dictionary)
@@ -393,7 +398,9 @@ def pattern_edge_points(
         return q[:, :2] / q[:, 2:3]
 
     a_img, b_img = img_of(edges[:, 0, :2]), img_of(edges[:, 1, :2])
-    reach = float(np.clip(0.4 * cell_px, 0.75, 3.0))
+    # profiles reach the centres of the two cells the boundary separates, where the intensity has settled: a step
+    # edge integrated over pixels and interpolated bilinearly is not flat until up to 1.5 px from the edge
+    reach = float(np.clip(0.5 * cell_px, 0.75, 3.0))
     # sample along each segment, stopping short of an end where the edge turns (blur bends the profile there);
     # where the same edge continues in the next cell, sample up to the end
     m = int(np.clip(0.8 * cell_px, 2, max_per_cell))
@@ -402,8 +409,9 @@ def pattern_edge_points(
     lo_f = np.where(cont[:, 0], 0.0, margin)
     hi_f = np.where(cont[:, 1], 1.0, 1.0 - margin)
     fr = lo_f[:, None] + (hi_f - lo_f)[:, None] * ((np.arange(m) + 0.5) / m)[None, :]  # S x m
-    step = 0.25
-    offs = np.arange(-reach, reach + 1e-9, step)
+    nst = int(np.ceil(2 * reach / 0.25))
+    offs = np.linspace(-reach, reach, nst + 1)
+    step = float(offs[1] - offs[0])
     d = b_img - a_img
     d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
     n = np.column_stack(
@@ -567,7 +575,8 @@ class ArucoDetector:
         """Both IPPE poses refined on the marker's cell edges (:func:`refine_pose_by_pattern`). A refinement that
         fails or turns its rotation further than ``_PATTERN_MAX_TURN_DEG`` (left its basin) keeps the IPPE pose.
         When the 4-corner errors did not decide (choice not decisive), the other solution wins if its edge residual
-        is below ``_PATTERN_DECISIVE_RATIO`` times the chosen one's (choice "pattern")."""
+        is below ``_PATTERN_DECISIVE_RATIO`` times the chosen one's (choice "pattern"), or below
+        ``_PATTERN_TRACKED_RATIO`` times when the chosen one is the one consistent with this id's previous pose."""
         edges = self._pattern_edges.get(det.id)
         if edges is None:
             edges = pattern_edges(self.config.dictionary, det.id, self.config.marker_size)
@@ -608,8 +617,14 @@ class ArucoDetector:
         if not np.isfinite(refined[0][1]):
             return det
         k, choice = 0, det.choice
+        ratio = _PATTERN_DECISIVE_RATIO
+        prev = self._fresh_previous(det)
+        if prev is not None and len(refined) > 1:
+            angles = [rotation_angle_deg(prev, r[0].T_cam_marker[:3, :3]) for r in refined]
+            if int(np.argmin(angles)) == 0 and angles[0] <= self.config.track_max_angle_deg:
+                ratio = _PATTERN_TRACKED_RATIO
         for i in range(1, len(refined)):
-            if refined[i][1] < _PATTERN_DECISIVE_RATIO * refined[k][1]:
+            if refined[i][1] < ratio * refined[k][1]:
                 k, choice = i, "pattern"
         best = refined[k][0]
         others = tuple(r[0] for i, r in enumerate(refined) if i != k) if not decisive else det.alternatives
@@ -662,12 +677,9 @@ class ArucoDetector:
         choice = "error"
         if not decisive:
             choice = "error-ambiguous"
-            prev = self._previous.get(det.id)
-            fresh = prev is not None and (
-                det.t is None or prev[0] is None or abs(det.t - prev[0]) <= cfg.track_max_age
-            )
-            if fresh:
-                angles = [rotation_angle_deg(prev[1], s.T_cam_marker[:3, :3]) for s in sols]
+            prev = self._fresh_previous(det)
+            if prev is not None:
+                angles = [rotation_angle_deg(prev, s.T_cam_marker[:3, :3]) for s in sols]
                 k = int(np.argmin(angles))
                 if angles[k] <= cfg.track_max_angle_deg:
                     best, choice = sols[k], ("error" if k == 0 else "previous")
@@ -675,6 +687,15 @@ class ArucoDetector:
         other_err = others[0].reprojection_error if others else 0.0
         amb = float(best.reprojection_error / other_err) if other_err > 0 else (1.0 if others else 0.0)
         return self._adopt_pose(det, best, others, choice, ambiguity_ratio=amb)
+
+    def _fresh_previous(self, det: MarkerDetection) -> np.ndarray | None:
+        """R_cam_marker of this id's previous pose when it is recent enough (``track_max_age``) to decide."""
+        prev = self._previous.get(det.id)
+        if prev is None:
+            return None
+        if det.t is None or prev[0] is None or abs(det.t - prev[0]) <= self.config.track_max_age:
+            return prev[1]
+        return None
 
     def _adopt_pose(self, det: MarkerDetection, best: PoseSolution, others: tuple, choice: str, **extra):
         """``det`` with the pose ``best`` (remembered for this id's next ambiguity decision)."""

@@ -2,8 +2,12 @@
 
 It draws the triangles of the world built from a :class:`WorldSpec` (floor tiles, walls, obstacles, marker boxes and
 textured marker quads) through an OpenCV pinhole ``K``: pixel (u, v) is sampled at its centre, integer coordinates,
-exactly as :func:`sim.camera.project` maps points; depth is metric along the optical axis; textures are sampled
-perspective-correctly (nearest texel). Shading is flat: base colour x (ambient + diffuse x max(0, n . light)).
+exactly as :func:`sim.camera.project` maps points; depth is metric along the optical axis; textures are mapped
+perspective-correctly and area-sampled: a pixel shows the mean of the texture over its footprint (the box in texture
+space spanned by the pixel's texture-coordinate derivatives, scaled to the footprint's area, integrated exactly from a
+summed-area table), as a sensor's pixel integrates the light falling on it. Point sampling the nearest texel (what
+TinyRenderer does) puts a texture edge seen square-on only on whole (or 1/s with s x s supersampling) pixel steps,
+a systematic error that biases sub-pixel edge measurements. Shading is flat: base colour x (ambient + diffuse x max(0, n . light)).
 Moving bodies (the robot itself) are not drawn: the forward camera never sees its own robot.
 """
 
@@ -32,6 +36,9 @@ class Scene:
     tex_id: np.ndarray  # N int32, -1: flat colour
     tex_rc: np.ndarray  # N x 3 x 2 float (row, col) texel coordinates of the vertices
     textures: np.ndarray  # T x S x S uint8 grey (padded)
+    sat: (
+        np.ndarray
+    )  # T x (S + 1) x (S + 1) float64 summed-area tables: sat[t, i, j] = textures[t, :i, :j].sum()
 
 
 class _Builder:
@@ -92,6 +99,8 @@ class _Builder:
         textures = np.full((max(len(self.textures), 1), size, size), 255, dtype=np.uint8)
         for i, t in enumerate(self.textures):
             textures[i, : t.shape[0], : t.shape[1]] = t
+        sat = np.zeros((textures.shape[0], size + 1, size + 1))
+        sat[:, 1:, 1:] = textures.astype(np.float64).cumsum(axis=1).cumsum(axis=2)
         return Scene(
             np.asarray(self.tris, dtype=np.float64).reshape(-1, 3, 3),
             np.asarray(self.normals, dtype=np.float64).reshape(-1, 3),
@@ -99,6 +108,7 @@ class _Builder:
             np.asarray(self.tex, dtype=np.int32),
             np.asarray(self.rc, dtype=np.float64).reshape(-1, 3, 2),
             textures,
+            sat,
         )
 
 
@@ -192,8 +202,49 @@ def _clip_near(cam_tris, rc, near):
     return out[:k], out_rc[:k], src[:k]
 
 
+@njit(cache=True, inline="always")
+def _sat_at(sat, t, r, c):
+    """The integral of texture t over [0, r] x [0, c] (texel (i, j) covers [i, i + 1) x [j, j + 1)): the
+    summed-area table interpolated bilinearly, which is exact for a piecewise-constant texture."""
+    S = sat.shape[1] - 1
+    r = min(max(r, 0.0), float(S))
+    c = min(max(c, 0.0), float(S))
+    i = min(int(r), S - 1)
+    j = min(int(c), S - 1)
+    a, b = r - i, c - j
+    return (
+        sat[t, i, j] * (1.0 - a) * (1.0 - b)
+        + sat[t, i + 1, j] * a * (1.0 - b)
+        + sat[t, i, j + 1] * (1.0 - a) * b
+        + sat[t, i + 1, j + 1] * a * b
+    )
+
+
 @njit(cache=True)
-def _raster(tris, rc, colors, tex_id, textures, fx, fy, cx, cy, rgb, depth):
+def _texture_mean(sat, t, r, c, drx, dry, dcx, dcy):
+    """Mean of texture t (0..1) over the footprint of a pixel centred at texel coordinates (r, c) with
+    texture-coordinate derivatives d(r, c)/d(x, y): the axis-aligned box spanned by the derivatives, shrunk to the
+    footprint's area (|det|), so a footprint aligned with the texture axes is integrated exactly."""
+    hr = 0.5 * (abs(drx) + abs(dry))
+    hc = 0.5 * (abs(dcx) + abs(dcy))
+    area = abs(drx * dcy - dry * dcx)
+    if hr * hc > 0.0 and area > 0.0:
+        k = math.sqrt(area / (4.0 * hr * hc))
+        hr *= k
+        hc *= k
+    hr = max(hr, 1e-6)
+    hc = max(hc, 1e-6)
+    total = (
+        _sat_at(sat, t, r + hr, c + hc)
+        - _sat_at(sat, t, r - hr, c + hc)
+        - _sat_at(sat, t, r + hr, c - hc)
+        + _sat_at(sat, t, r - hr, c - hc)
+    )
+    return total / (4.0 * hr * hc * 255.0)
+
+
+@njit(cache=True)
+def _raster(tris, rc, colors, tex_id, sat, fx, fy, cx, cy, rgb, depth):
     H, W = depth.shape
     for i in range(tris.shape[0]):
         iz0, iz1, iz2 = 1.0 / tris[i, 0, 2], 1.0 / tris[i, 1, 2], 1.0 / tris[i, 2, 2]
@@ -211,6 +262,12 @@ def _raster(tris, rc, colors, tex_id, textures, fx, fy, cx, cy, rgb, depth):
             continue
         inv = 1.0 / area
         t = tex_id[i]
+        # barycentric weights are affine in the pixel position: w0 = a0 + b0 x + c0 y (likewise w1)
+        b0, c0 = -(v2 - v1) * inv, (u2 - u1) * inv
+        b1, c1 = -(v0 - v2) * inv, (u0 - u2) * inv
+        # perspective-correct texture coordinates: r = (w . r_k/z_k) / (w . 1/z_k), numerator and denominator affine
+        r0, r1, r2 = rc[i, 0, 0] * iz0, rc[i, 1, 0] * iz1, rc[i, 2, 0] * iz2
+        q0, q1, q2 = rc[i, 0, 1] * iz0, rc[i, 1, 1] * iz1, rc[i, 2, 1] * iz2
         for py in range(ya, yb + 1):
             for px in range(xa, xb + 1):
                 w0 = ((u1 - px) * (v2 - py) - (v1 - py) * (u2 - px)) * inv
@@ -228,12 +285,17 @@ def _raster(tris, rc, colors, tex_id, textures, fx, fy, cx, cy, rgb, depth):
                     rgb[py, px, 1] = colors[i, 1]
                     rgb[py, px, 2] = colors[i, 2]
                 else:
-                    r = (w0 * rc[i, 0, 0] * iz0 + w1 * rc[i, 1, 0] * iz1 + w2 * rc[i, 2, 0] * iz2) * z
-                    c = (w0 * rc[i, 0, 1] * iz0 + w1 * rc[i, 1, 1] * iz1 + w2 * rc[i, 2, 1] * iz2) * z
-                    S = textures.shape[1]
-                    ri = min(max(int(r), 0), S - 1)
-                    ci = min(max(int(c), 0), S - 1)
-                    g = textures[t, ri, ci] / 255.0
+                    nr = w0 * r0 + w1 * r1 + w2 * r2
+                    nc = w0 * q0 + w1 * q1 + w2 * q2
+                    r, c = nr * z, nc * z
+                    # derivatives of w . (r_k/z_k) and w . (1/z_k) along x and y (w2 = 1 - w0 - w1)
+                    dizx = b0 * (iz0 - iz2) + b1 * (iz1 - iz2)
+                    dizy = c0 * (iz0 - iz2) + c1 * (iz1 - iz2)
+                    drx = (b0 * (r0 - r2) + b1 * (r1 - r2) - r * dizx) * z
+                    dry = (c0 * (r0 - r2) + c1 * (r1 - r2) - r * dizy) * z
+                    dcx = (b0 * (q0 - q2) + b1 * (q1 - q2) - c * dizx) * z
+                    dcy = (c0 * (q0 - q2) + c1 * (q1 - q2) - c * dizy) * z
+                    g = _texture_mean(sat, t, r, c, drx, dry, dcx, dcy)
                     rgb[py, px, 0] = colors[i, 0] * g
                     rgb[py, px, 1] = colors[i, 1] * g
                     rgb[py, px, 2] = colors[i, 2] * g
@@ -267,7 +329,7 @@ def render(
         rc,
         scene.colors[src],
         scene.tex_id[src],
-        scene.textures,
+        scene.sat,
         float(K[0, 0]),
         float(K[1, 1]),
         float(K[0, 2]),

@@ -371,8 +371,8 @@ def test_pattern_points_fix_the_square_on_tilt(dist):
     on the cell edges is within 2 degrees and 1 % of the distance."""
     T = pose(dist, x=0.05, y=0.15)
     img = render_marker_view("DICT_ARUCO_ORIGINAL", 7, SIZE, K, T, W, H, supersample=3)
-    corners = ArucoDetector(ArucoConfig(marker_size=SIZE), CAM).detect(img)[0]
-    pattern = ArucoDetector(ArucoConfig(marker_size=SIZE, pose_points="pattern"), CAM).detect(img)[0]
+    corners = ArucoDetector(ArucoConfig(marker_size=SIZE, pose_points="corners"), CAM).detect(img)[0]
+    pattern = ArucoDetector(ArucoConfig(marker_size=SIZE), CAM).detect(img)[0]  # the default: "pattern"
     assert rotation_angle_deg(corners.T_cam_marker[:3, :3], T[:3, :3]) > 3.0
     assert rotation_angle_deg(pattern.T_cam_marker[:3, :3], T[:3, :3]) <= 2.0
     assert np.linalg.norm(pattern.tvec - T[:3, 3]) <= 0.01 * dist
@@ -384,8 +384,8 @@ def test_pattern_points_at_15_degrees():
     """15 degrees off the normal at 2 m: the 4 corners give 2.4 degrees, the cell edges under 1 degree."""
     T = pose(2.0, yaw_deg=15.0, x=0.1)
     img = render_marker_view("DICT_ARUCO_ORIGINAL", 7, SIZE, K, T, W, H, supersample=3)
-    c = ArucoDetector(ArucoConfig(marker_size=SIZE), CAM).detect(img)[0]
-    d = ArucoDetector(ArucoConfig(marker_size=SIZE, pose_points="pattern"), CAM).detect(img)[0]
+    c = ArucoDetector(ArucoConfig(marker_size=SIZE, pose_points="corners"), CAM).detect(img)[0]
+    d = ArucoDetector(ArucoConfig(marker_size=SIZE), CAM).detect(img)[0]
     assert rotation_angle_deg(c.T_cam_marker[:3, :3], T[:3, :3]) > 2.0
     assert rotation_angle_deg(d.T_cam_marker[:3, :3], T[:3, :3]) <= 1.0
     assert rotation_angle_deg(d.alternatives[0].T_cam_marker[:3, :3], T[:3, :3]) > 10.0
