@@ -22,6 +22,12 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--refinement", default="subpix", choices=["none", "subpix", "contour", "apriltag"])
     d.add_argument("--no-edge-refinement", action="store_true", help="keep OpenCV's corners as they are")
     d.add_argument(
+        "--pose-points",
+        default="pattern",
+        choices=["pattern", "corners"],
+        help="fit the pose to every cell edge of the marker (default; steadier tilt at range) or to its 4 corners",
+    )
+    d.add_argument(
         "--min-side", type=float, default=0.0, help="drop markers with a side shorter than this (px)"
     )
     d.add_argument(
@@ -98,6 +104,7 @@ def main(argv: list[str] | None = None) -> int:
             marker_size=args.marker_size,
             refinement=args.refinement,
             edge_refinement=not args.no_edge_refinement,
+            pose_points=args.pose_points,
             min_side_px=args.min_side,
             max_skew_deg=args.max_skew,
         )

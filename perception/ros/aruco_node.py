@@ -33,6 +33,7 @@ from perception.ros.msgs import (
 DEFAULTS = {
     "marker_size": 0.0625,
     "dictionary": "DICT_ARUCO_ORIGINAL",
+    "pose_points": "pattern",  # ArucoConfig.pose_points: "pattern" (every cell edge) or "corners"
     "camera_frame": "",
     "image_topic": "/camera/image_raw",
     "camera_info_topic": "/camera/camera_info",
@@ -48,7 +49,9 @@ class ArucoNode(Node):
             self.declare_parameter(k, v)
         p = {k: self.get_parameter(k).value for k in DEFAULTS}
         self.marker_size = float(p["marker_size"])
-        self.config = ArucoConfig(dictionary=str(p["dictionary"]), marker_size=self.marker_size)
+        self.config = ArucoConfig(
+            dictionary=str(p["dictionary"]), marker_size=self.marker_size, pose_points=str(p["pose_points"])
+        )
         self.camera_frame = str(p["camera_frame"])
         self.detector: ArucoDetector | None = None
         self._camera = None
