@@ -257,11 +257,12 @@ def test_clear_error_ratio_overrides_the_previous_pose():
     assert rotation_angle_deg(again.T_cam_marker[:3, :3], T[:3, :3]) < 0.01
 
 
-def test_sequence_through_ambiguous_views_does_not_flip():
+@pytest.mark.parametrize("pose_points", ["pattern", "corners"])
+def test_sequence_through_ambiguous_views_does_not_flip(pose_points):
     """A marker receding to 3.5 m while turning square-on, in noise: no frame of the sequence picks the mirrored
     pose, and the previous pose decides where single frames are ambiguous."""
     rng = np.random.default_rng(2)
-    det = ArucoDetector(ArucoConfig(marker_size=SIZE), CAM)
+    det = ArucoDetector(ArucoConfig(marker_size=SIZE, pose_points=pose_points), CAM)
     flips, choices = 0, []
     for i, (yaw, dist) in enumerate(zip(np.linspace(20.0, 6.0, 16), np.linspace(1.0, 3.5, 16))):
         T = pose(dist, yaw, 3.0, x=0.05)
@@ -303,6 +304,41 @@ def test_pose_in_the_simulator(supersample):
             assert [d.id for d in dets] == [5]
             assert np.linalg.norm(dets[0].tvec - T[:3, 3]) <= 0.01 * dist
             assert rotation_angle_deg(dets[0].T_cam_marker[:3, :3], T[:3, :3]) <= 2.0
+
+
+def test_square_on_at_3_m_in_the_simulator_pattern_pins_the_tilt():
+    """The line of sight along the marker's normal at 3 m (a 3 degree tilt moves the corners by ~0.015 px), sensor
+    noise of 2 grey levels: the pose fitted to the cell edges stays within 3 degrees in every view; the 4 corners
+    alone do not."""
+    from sim.camera import look_at
+    from sim.sensors import CameraConfig
+    from sim.world import World
+    from sim.world_spec import MarkerBox, MarkerSpec, WorldSpec
+
+    marker = MarkerSpec("DICT_ARUCO_ORIGINAL", 7, SIZE, face="-x", height=0.3, quiet_zone=0.03)
+    spec = WorldSpec(
+        name="aruco-test", marker_boxes=(MarkerBox(0.0, 0.0, markers=(marker,)),), robot_start=(6, 6, 0)
+    )
+    rng = np.random.default_rng(5)
+    errors = {"pattern": [], "corners": []}
+    with World(spec, camera=CameraConfig(width=W, height=H)) as world:
+        T_wm = world.markers[0].T_world_marker
+        cam = CameraModel(world.camera.K, width=W, height=H)
+        dets = {m: ArucoDetector(ArucoConfig(marker_size=SIZE, pose_points=m), cam) for m in errors}
+        for _ in range(6):
+            off = rng.uniform(-1, 1, 2) * [0.6, 0.45]  # the marker anywhere in the middle half of the image
+            eye = T_wm[:3, 3] + 3.0 * T_wm[:3, 2]
+            T_wc = look_at(eye, T_wm[:3, 3] + off[0] * T_wm[:3, 0] + off[1] * T_wm[:3, 1])
+            rgb, _ = world.camera.render(T_wc)
+            img = np.clip(np.rint(rgb[:, :, 1] + rng.normal(0.0, 2.0, (H, W))), 0, 255).astype(np.uint8)
+            T = np.linalg.inv(T_wc) @ T_wm
+            for mode, det in dets.items():
+                det.reset()
+                (d,) = det.detect(img)
+                errors[mode].append(rotation_angle_deg(d.T_cam_marker[:3, :3], T[:3, :3]))
+                assert np.linalg.norm(d.tvec - T[:3, 3]) <= 0.02 * 3.0
+    assert max(errors["pattern"]) <= 3.0, errors
+    assert max(errors["corners"]) > 3.0, errors
 
 
 def test_exactly_square_on_marker_has_a_finite_pose():
