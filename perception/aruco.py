@@ -20,6 +20,7 @@ Corners are in OpenCV's order: top-left, top-right, bottom-right, bottom-left of
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import cv2
@@ -380,10 +381,12 @@ def pattern_edge_points(
     marker_size: float,
     min_cell_px: float = 2.5,
     max_per_cell: int = 6,
+    project: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """Sub-pixel points (N x 2 px) on the cell boundaries ``edges`` (:func:`pattern_edges`) and the index of the
-    boundary of each, found along normals predicted by the corners' homography; None when the cells along the
-    shortest side are narrower than ``min_cell_px`` or fewer than 12 points are found."""
+    boundary of each, found along the boundaries' normals as ``project`` (marker-plane N x 2 metres -> N x 2 px, e.g.
+    a pose through a distorting camera) predicts them, or, without it, the corners' homography; None when the cells
+    along the shortest side are narrower than ``min_cell_px`` or fewer than 12 points are found."""
     c = np.asarray(corners, dtype=np.float64).reshape(4, 2)
     sides = np.linalg.norm(np.roll(c, -1, axis=0) - c, axis=1)
     cell_px = float(np.mean(sides)) / bits
@@ -393,11 +396,11 @@ def pattern_edge_points(
     obj4 = square_object_points(marker_size)
     Hm = cv2.getPerspectiveTransform(obj4[:, :2].astype(np.float32), c.astype(np.float32)).astype(np.float64)
 
-    def img_of(XY: np.ndarray) -> np.ndarray:
+    def homography(XY: np.ndarray) -> np.ndarray:
         q = np.column_stack([XY, np.ones(len(XY))]) @ Hm.T
         return q[:, :2] / q[:, 2:3]
 
-    a_img, b_img = img_of(edges[:, 0, :2]), img_of(edges[:, 1, :2])
+    img_of = project if project is not None else homography
     # profiles reach the centres of the two cells the boundary separates, where the intensity has settled: a step
     # edge integrated over pixels and interpolated bilinearly is not flat until up to 1.5 px from the edge
     reach = float(np.clip(0.5 * cell_px, 0.75, 3.0))
@@ -412,14 +415,19 @@ def pattern_edge_points(
     nst = int(np.ceil(2 * reach / 0.25))
     offs = np.linspace(-reach, reach, nst + 1)
     step = float(offs[1] - offs[0])
-    d = b_img - a_img
-    d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
-    n = np.column_stack(
+    S = len(edges)
+    a_xy, b_xy = edges[:, 0, :2], edges[:, 1, :2]
+    P = (a_xy[:, None, :] + fr[:, :, None] * (b_xy - a_xy)[:, None, :]).reshape(-1, 2)  # S*m marker points
+    t_xy = np.repeat((b_xy - a_xy) / np.linalg.norm(b_xy - a_xy, axis=1, keepdims=True), m, axis=0)
+    eps = 1e-4 * marker_size
+    img3 = img_of(np.concatenate([P, P - eps * t_xy, P + eps * t_xy])).reshape(3, -1, 2)
+    d = img3[2] - img3[1]  # the boundary's image direction at each sample (curved under distortion)
+    d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+    nn = np.column_stack(
         [-d[:, 1], d[:, 0]]
     )  # image left of a -> b (y down): the white side (marker y up flips)
-    base = a_img[:, None, :] + fr[:, :, None] * (b_img - a_img)[:, None, :]  # S x m x 2
-    prof_pts = base[:, :, None, :] + offs[None, None, :, None] * n[:, None, None, :]  # S x m x O x 2
-    S = len(edges)
+    base = img3[0].reshape(S, m, 2)
+    prof_pts = base[:, :, None, :] + offs[None, None, :, None] * nn.reshape(S, m, 1, 2)  # S x m x O x 2
     flat = prof_pts.reshape(S * m, len(offs), 2).astype(np.float32)
     prof = cv2.remap(g, flat[..., 0], flat[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     lo, hi = prof[:, 0], prof[:, -1]
@@ -433,7 +441,6 @@ def pattern_edge_points(
     u = np.clip((prof - lo[:, None]) / np.maximum(hi - lo, 1e-6)[:, None], 0.0, 1.0)
     area = step * (u[:, 1:-1].sum(axis=1) + 0.5 * (u[:, 0] + u[:, -1]))
     s_off = offs[-1] - area
-    nn = np.repeat(n, m, axis=0)
     found = base.reshape(-1, 2) + s_off[:, None] * nn
     seg = np.repeat(np.arange(S), m)
     if int(ok.sum()) < 12:
@@ -593,8 +600,21 @@ class ArucoDetector:
         )
         if decisive:
             cands = cands[:1]  # the corners decided: only the chosen pose is refined
+        R0, t0 = det.T_cam_marker[:3, :3], det.T_cam_marker[:3, 3]
+
+        def project(
+            XY: np.ndarray,
+        ) -> np.ndarray:  # marker plane -> pixels through the chosen pose and the camera
+            return self.camera.project(XY @ R0[:, :2].T + t0)
+
         found = pattern_edge_points(
-            g, det.corners, edges, self._bits, self.config.marker_size, self.config.pattern_min_cell_px
+            g,
+            det.corners,
+            edges,
+            self._bits,
+            self.config.marker_size,
+            self.config.pattern_min_cell_px,
+            project=project,
         )
         if found is None:
             return det

@@ -137,6 +137,21 @@ def test_pose_with_lens_distortion():
     assert np.linalg.norm(d0.tvec - T[:3, 3]) > 2 * np.linalg.norm(d.tvec - T[:3, 3])
 
 
+def test_pattern_pose_follows_curved_edges_under_strong_distortion():
+    """Barrel distortion (k1 -0.3) bends the cell edges of a close, off-centre marker: the edge points are sought
+    along the boundaries as the camera model projects them, so the pattern pose stays as good as the corners'."""
+    dist = np.array([-0.3, 0.12, 0.001, -0.001, 0.0])
+    cam = CameraModel(K, dist, width=W, height=H)
+    T = pose(0.4, 25.0, -15.0, 20.0, x=0.12, y=-0.08)
+    img = render_marker_view("DICT_ARUCO_ORIGINAL", 7, SIZE, K, T, W, H, dist=dist, supersample=4)
+    errors = {}
+    for mode in ("pattern", "corners"):
+        (d,) = ArucoDetector(ArucoConfig(marker_size=SIZE, pose_points=mode), cam).detect(img)
+        errors[mode] = rotation_angle_deg(d.T_cam_marker[:3, :3], T[:3, :3])
+        assert np.linalg.norm(d.tvec - T[:3, 3]) <= 0.002 * 0.4
+    assert errors["pattern"] <= max(0.01, errors["corners"]), errors  # sought along straight lines: 0.075 deg
+
+
 def test_corner_order_follows_the_printed_marker():
     T = pose(0.7, roll_deg=90.0)  # marker turned a quarter turn in the image
     img = render_marker_view("DICT_ARUCO_ORIGINAL", 7, SIZE, K, T, W, H)
