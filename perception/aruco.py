@@ -7,10 +7,11 @@ when that error is decisively lower (``ArucoConfig.decisive_ratio`` and ``decisi
 sequence, the one whose rotation is closer to the previous pose of the same id (state the detector holds; :meth:`ArucoDetector.reset`
 clears it), and only failing that the lower error.
 
-With ``ArucoConfig.pose_points = "pattern"`` the chosen pose (and, when the corners did not decide, the other one) is
-then refined on sub-pixel points of every black/white cell boundary of the marker's own bit pattern
+With ``ArucoConfig.pose_points = "pattern"`` (the default) the chosen pose (and, when the corners did not decide, the
+other one) is then refined on sub-pixel points of every black/white cell boundary of the marker's own bit pattern
 (:func:`pattern_edges`, :func:`pattern_edge_points`, :func:`refine_pose_by_pattern`): four corners of a 20-60 px
-square pin the tilt of a square-on marker only to several degrees.
+square pin the tilt of a square-on marker only to several degrees; the ~25x more edge points pin it to about one.
+A frame's edge residuals overturn the sequence's choice only when clearly lower (``_PATTERN_TRACKED_RATIO``).
 
 Frames: ``T_cam_marker`` maps marker coordinates to the OpenCV camera frame (x right, y down, z forward). The marker
 frame is OpenCV's ArUco one: origin at the centre, x to the right and y up on the printed face, z out of the face.
