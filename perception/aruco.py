@@ -54,6 +54,7 @@ _PATTERN_DECISIVE_RATIO = 0.8
 # at range both mirrored poses fit the edges almost equally (the planar ambiguity is the whole plane's, not only its
 # corners'), so a frame's residuals must be clearly better to overturn the sequence.
 _PATTERN_TRACKED_RATIO = 0.5
+_PHOTOMETRIC_MAX_TURN_DEG = 12.0  # a photometric refinement turning the pose further than this is discarded
 
 
 class ArucoError(ValueError):
@@ -140,6 +141,11 @@ class ArucoConfig:
     pose_points: str = "pattern"
     # "pattern": cell boundaries are only sampled when a cell is at least this many pixels wide (profiles need room)
     pattern_min_cell_px: float = 2.0
+    # "pattern", then, for markers whose cells are at most photometric_max_cell_px wide (where blur and neighbouring
+    # edges bias the edge points): the pose refined photometrically, the whole cell pattern rendered through the
+    # camera with a fitted blur, gamma and uneven lighting (perception.aruco_photometric). False: edge points only.
+    photometric: bool = True
+    photometric_max_cell_px: float = 6.0
 
     def __post_init__(self) -> None:
         dictionary_id(self.dictionary)
@@ -541,6 +547,7 @@ class ArucoDetector:
         )
         self._previous: dict[int, tuple[float | None, np.ndarray]] = {}  # id -> (t, R_cam_marker)
         self._pattern_edges: dict[int, np.ndarray] = {}  # id -> pattern_edges(...)
+        self._white_grids: dict[int, np.ndarray] = {}  # id -> aruco_photometric.white_grid(...)
 
     @property
     def can_estimate_pose(self) -> bool:
@@ -576,6 +583,8 @@ class ArucoDetector:
             det = self.from_corners(int(mid), corners, t)
             if pattern and det.has_pose:
                 det = self._refine_by_pattern(g, det)
+                if self.config.photometric:
+                    det = self._refine_photometric(gray, det)
             out.append(det)
         return out
 
@@ -650,6 +659,34 @@ class ArucoDetector:
         best = refined[k][0]
         others = tuple(r[0] for i, r in enumerate(refined) if i != k) if not decisive else det.alternatives
         return self._adopt_pose(det, best, others, choice)
+
+    def _refine_photometric(self, gray: np.ndarray, det: MarkerDetection) -> MarkerDetection:
+        """The pose refined by :func:`perception.aruco_photometric.refine_pose_photometric` when the marker's cells
+        are at most ``photometric_max_cell_px`` wide; kept only when the fit lowered its residual and moved the pose
+        by less than ``_PHOTOMETRIC_MAX_TURN_DEG`` and 2 % of the distance (otherwise the pose stays)."""
+        from perception.aruco_photometric import refine_pose_photometric, white_grid
+
+        cell_px = float(np.mean(np.linalg.norm(np.roll(det.corners, -1, axis=0) - det.corners, axis=1)))
+        if cell_px / self._bits > self.config.photometric_max_cell_px:
+            return det
+        grid = self._white_grids.get(det.id)
+        if grid is None:
+            grid = white_grid(generate_marker(self.config.dictionary, det.id, self._bits) < 128)
+            self._white_grids[det.id] = grid
+        fit = refine_pose_photometric(gray, self.camera, grid, self.config.marker_size, det.rvec, det.tvec)
+        if fit is None or not fit.rms < fit.rms_start or fit.tvec[2] <= 0:
+            return det
+        R = cv2.Rodrigues(fit.rvec)[0]
+        if rotation_angle_deg(R, det.T_cam_marker[:3, :3]) > _PHOTOMETRIC_MAX_TURN_DEG or np.linalg.norm(
+            fit.tvec - det.tvec
+        ) > 0.02 * np.linalg.norm(det.tvec):
+            return det
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R, fit.tvec
+        proj = cv2.projectPoints(self._object_points, fit.rvec, fit.tvec, self.camera.K, self.camera.dist)[0]
+        err = float(np.sqrt(np.mean(np.sum((proj.reshape(4, 2) - det.corners) ** 2, axis=1))))
+        best = PoseSolution(fit.rvec, fit.tvec, T, err)
+        return self._adopt_pose(det, best, det.alternatives, det.choice)
 
     def from_corners(self, marker_id: int, corners: np.ndarray, t: float | None = None) -> MarkerDetection:
         """A detection (with pose when possible) from given corners (4 x 2, TL TR BR BL); updates the pose memory."""

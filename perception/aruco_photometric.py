@@ -1,0 +1,353 @@
+"""Photometric refinement of a marker's pose: the whole cell pattern rendered through the camera and fitted to the image.
+
+The edge-point fit (:func:`perception.aruco.refine_pose_by_pattern`) measures each cell boundary on its own intensity
+profile, which assumes the intensity has settled between neighbouring boundaries. With optical blur and cells of
+2-4 px it has not: neighbouring edges leak into each other's profiles and bias them, which at range shows as tilt.
+Here the image near the boundaries is modelled instead:
+
+    I(p) = dark(p) + (light(p) - dark(p)) * W(p) ** gamma
+
+where W(p) is the white fraction of the marker's cell grid (quiet zone ring included) seen through the pixel p's box
+and a Gaussian blur of ``blur`` px, both mapped into the marker plane through the local Jacobian of the pose's
+projection; dark and light are affine in the marker plane
+(uneven lighting), solved linearly at every evaluation; gamma takes an encoded (non-linear) intensity response.
+The pose (6), blur and gamma are fitted by Levenberg-Marquardt on the pixels whose model is neither black nor white.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numba import njit
+
+from perception.camera import CameraModel
+
+
+@dataclass(frozen=True)
+class PhotometricFit:
+    rvec: np.ndarray
+    tvec: np.ndarray
+    blur_px: float  # fitted Gaussian blur (std, px) beyond the pixel's own extent
+    gamma: float  # fitted intensity exponent
+    rms: float  # grey levels, over the fitted pixels
+    rms_start: float  # the same at the starting pose (blur 0.5 px, gamma 1)
+    pixels: int
+
+
+# Phi and phi tabulated on [-_ZMAX, _ZMAX] (linear interpolation errs by < 1e-6): the kernel's cost is these lookups
+_ZMAX, _ZSTEP = 8.0, 1.0 / 256.0
+_ZGRID = np.arange(-_ZMAX, _ZMAX + _ZSTEP / 2, _ZSTEP)
+_PHI_TABLE = np.array([0.5 * (1.0 + math.erf(z / math.sqrt(2.0))) for z in _ZGRID])
+_PDF_TABLE = np.exp(-0.5 * _ZGRID**2) / math.sqrt(2.0 * math.pi)
+
+
+@njit(cache=True, inline="always")
+def _phi_pdf(z: float):
+    """(Phi(z), phi(z)) from the tables."""
+    if z <= -_ZMAX:
+        return 0.0, 0.0
+    if z >= _ZMAX:
+        return 1.0, 0.0
+    f = (z + _ZMAX) / _ZSTEP
+    k = int(f)
+    a = f - k
+    return (
+        _PHI_TABLE[k] + a * (_PHI_TABLE[k + 1] - _PHI_TABLE[k]),
+        _PDF_TABLE[k] + a * (_PDF_TABLE[k + 1] - _PDF_TABLE[k]),
+    )
+
+
+@njit(cache=True)
+def _box_phi(c: float, a: float, sigma: float):
+    """(B, dB/dc, dB/dsigma): B is the mean of Phi((c - s) / sigma) over s in [-a, a], a step at c seen through a
+    box of half-width a and a Gaussian of std sigma (F(z) = z Phi(z) + phi(z) is the antiderivative of Phi)."""
+    zp, zm = (c + a) / sigma, (c - a) / sigma
+    pp, gp = _phi_pdf(zp)
+    pm, gm = _phi_pdf(zm)
+    return sigma * (zp * pp + gp - zm * pm - gm) / (2.0 * a), (pp - pm) / (2.0 * a), (gp - gm) / (2.0 * a)
+
+
+@njit(cache=True)
+def _white_fraction(xm, ym, ax, ay, sx, sy, white, x_left, y_top, cell, out, dx, dy, ds):
+    """White fraction of the cell grid ``white`` (rows from the top edge y_top down, columns from the left edge
+    x_left right; outside the grid: white) seen through a box of half-widths (ax, ay) and a Gaussian (sx, sy), all in
+    marker units, centred at each (xm, ym); its derivatives along x and y into ``dx``, ``dy`` and with respect to a
+    common scale of both blurs (d/dk of W with (sx, sy) -> k (sx, sy), at k = 1) into ``ds``."""
+    n_r, n_c = white.shape
+    bx = np.empty(8)
+    dbx = np.empty(8)
+    by = np.empty(8)
+    dby = np.empty(8)
+    sbx = np.empty(8)
+    sby = np.empty(8)
+    for i in range(xm.shape[0]):
+        j0 = int(math.floor((xm[i] - x_left) / cell))
+        r0 = int(math.floor((y_top - ym[i]) / cell))
+        kx = min(3, int(math.ceil((3.0 * sx[i] + ax[i]) / cell)))
+        ky = min(3, int(math.ceil((3.0 * sy[i] + ay[i]) / cell)))
+        # steps at the column boundaries x_left + c cell (c = j0 - kx .. j0 + kx + 1), as seen from the point:
+        # B(boundary - x) is the weight left of the boundary... the column weight is B(right) - B(left)
+        for k in range(2 * kx + 2):
+            b, d, e = _box_phi(x_left + (j0 - kx + k) * cell - xm[i], ax[i], sx[i])
+            bx[k], dbx[k], sbx[k] = b, d, e * sx[i]
+        for k in range(
+            2 * ky + 2
+        ):  # row boundaries from the top: y_top - r cell (r = r0 - ky .. r0 + ky + 1)
+            b, d, e = _box_phi(y_top - (r0 - ky + k) * cell - ym[i], ay[i], sy[i])
+            by[k], dby[k], sby[k] = b, d, e * sy[i]
+        acc = 0.0
+        gx = 0.0
+        gy = 0.0
+        gs = 0.0
+        wy_sum = 0.0
+        dwy_sum = 0.0
+        swy_sum = 0.0
+        for kr in range(2 * ky + 1):
+            r = r0 - ky + kr
+            wy = by[kr] - by[kr + 1]  # between the row's upper and lower boundaries
+            dwy = -(dby[kr] - dby[kr + 1])  # d/dy (the boundary offsets are boundary - y)
+            swy = sby[kr] - sby[kr + 1]
+            wy_sum += wy
+            dwy_sum += dwy
+            swy_sum += swy
+            row = 0.0
+            drow = 0.0
+            srow = 0.0
+            for kc in range(2 * kx + 1):
+                c = j0 - kx + kc
+                w = 1.0 if (r < 0 or r >= n_r or c < 0 or c >= n_c) else white[r, c]
+                if w == 0.0:
+                    continue
+                row += (bx[kc + 1] - bx[kc]) * w
+                drow += -(dbx[kc + 1] - dbx[kc]) * w
+                srow += (sbx[kc + 1] - sbx[kc]) * w
+            acc += wy * row
+            gx += wy * drow
+            gy += dwy * row
+            gs += wy * srow + swy * row
+        out[i] = acc + (1.0 - wy_sum)  # the far tails beyond the window: white (they are near zero)
+        dx[i] = gx
+        dy[i] = gy - dwy_sum
+        ds[i] = gs - swy_sum
+    return out
+
+
+@njit(cache=True)
+def _plane_coords(rays, Hinv, Hm, fx, fy, out):
+    """Per ray: its marker-plane point (x, y) through Hinv, and from the pinhole projection's Jacobian
+    d(u, v)/d(x, y) there (distortion ignored for the blur's shape) the pixel's box half-widths along the marker
+    axes (shrunk to the footprint's area, as sim.raster does) and an isotropic image Gaussian's std factors."""
+    for i in range(rays.shape[0]):
+        q0 = Hinv[0, 0] * rays[i, 0] + Hinv[0, 1] * rays[i, 1] + Hinv[0, 2] * rays[i, 2]
+        q1 = Hinv[1, 0] * rays[i, 0] + Hinv[1, 1] * rays[i, 1] + Hinv[1, 2] * rays[i, 2]
+        q2 = Hinv[2, 0] * rays[i, 0] + Hinv[2, 1] * rays[i, 1] + Hinv[2, 2] * rays[i, 2]
+        x, y = q0 / q2, q1 / q2
+        p0 = Hm[0, 0] * x + Hm[0, 1] * y + Hm[0, 2]
+        p1 = Hm[1, 0] * x + Hm[1, 1] * y + Hm[1, 2]
+        iz = 1.0 / (Hm[2, 0] * x + Hm[2, 1] * y + Hm[2, 2])
+        du_dx = fx * (Hm[0, 0] - p0 * iz * Hm[2, 0]) * iz
+        du_dy = fx * (Hm[0, 1] - p0 * iz * Hm[2, 1]) * iz
+        dv_dx = fy * (Hm[1, 0] - p1 * iz * Hm[2, 0]) * iz
+        dv_dy = fy * (Hm[1, 1] - p1 * iz * Hm[2, 1]) * iz
+        det = du_dx * dv_dy - du_dy * dv_dx
+        if abs(det) < 1e-30:
+            det = 1e-30
+        i00, i01, i10, i11 = dv_dy / det, -du_dy / det, -dv_dx / det, du_dx / det
+        ax = 0.5 * (abs(i00) + abs(i01))
+        ay = 0.5 * (abs(i10) + abs(i11))
+        k = math.sqrt(abs(i00 * i11 - i01 * i10) / max(4.0 * ax * ay, 1e-30))
+        out[0, i], out[1, i] = x, y
+        out[2, i], out[3, i] = ax * k, ay * k
+        out[4, i], out[5, i] = math.hypot(i00, i01), math.hypot(i10, i11)
+
+
+def white_grid(black_cells: np.ndarray) -> np.ndarray:
+    """The marker's cells (True = black, border included) inside a one-cell white ring, as floats (1 = white)."""
+    b = np.asarray(black_cells, dtype=bool)
+    g = np.ones((b.shape[0] + 2, b.shape[1] + 2))
+    g[1:-1, 1:-1] = ~b
+    return g
+
+
+class _Model:
+    """The marker seen by one camera: per selected pixel, its undistorted ray; evaluates residuals for parameters."""
+
+    def __init__(self, gray, camera: CameraModel, grid: np.ndarray, marker_size: float, pixels: np.ndarray):
+        self.camera = camera
+        self.grid = np.ascontiguousarray(grid, dtype=np.float64)
+        self.cells = grid.shape[0] - 2  # the marker's own cells per side (border included)
+        self.cell = marker_size / self.cells
+        self.size = marker_size
+        self.x_left = -marker_size / 2 - self.cell
+        self.y_top = marker_size / 2 + self.cell
+        self.uv = pixels.astype(np.float64)
+        self.I = gray[pixels[:, 1], pixels[:, 0]].astype(np.float64)
+        und = cv2.undistortPoints(self.uv.reshape(-1, 1, 2), camera.K, camera.dist).reshape(-1, 2)
+        self.rays = np.column_stack([und, np.ones(len(und))])
+        self.fx, self.fy = float(camera.K[0, 0]), float(camera.K[1, 1])
+
+    def marker_xy(self, rvec, tvec):
+        """(x, y) on the marker plane of each pixel's ray, and the plane-to-ray homography."""
+        R = cv2.Rodrigues(np.asarray(rvec, dtype=np.float64))[0]
+        Hm = np.column_stack(
+            [R[:, 0], R[:, 1], np.asarray(tvec, dtype=np.float64)]
+        )  # marker (x, y, 1) -> ray
+        q = self.rays @ np.linalg.inv(Hm).T
+        return q[:, 0] / q[:, 2], q[:, 1] / q[:, 2], Hm
+
+    def marker_coords(self, rvec, tvec):
+        """(x, y) on the marker plane of each pixel's ray, the pixel's box half-widths and the blur's std factors
+        there (marker units per px)."""
+        R = cv2.Rodrigues(np.asarray(rvec, dtype=np.float64))[0]
+        Hm = np.column_stack([R[:, 0], R[:, 1], np.asarray(tvec, dtype=np.float64)])
+        n = len(self.rays)
+        out = np.empty((6, n))
+        _plane_coords(self.rays, np.linalg.inv(Hm), Hm, self.fx, self.fy, out)
+        return out[0], out[1], out[2], out[3], out[4], out[5]
+
+    def white(self, rvec, tvec, blur, coords=None):
+        """(W, dW/dx, dW/dy, dW/dblur, x, y) at each pixel for a pose and blur (px)."""
+        x, y, ax, ay, kx, ky = self.marker_coords(rvec, tvec) if coords is None else coords
+        s = max(blur, 0.02)
+        n = len(x)
+        out, gx, gy, gs = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+        _white_fraction(
+            x, y, ax, ay, s * kx, s * ky, self.grid, self.x_left, self.y_top, self.cell, out, gx, gy, gs
+        )
+        return np.clip(out, 0.0, 1.0), gx, gy, gs / s, x, y
+
+    def _lighting(self, Wg, x, y):
+        xs, ys = x / self.size, y / self.size
+        A = np.column_stack([1 - Wg, (1 - Wg) * xs, (1 - Wg) * ys, Wg, Wg * xs, Wg * ys])
+        AtA = A.T @ A
+        coef = np.linalg.solve(AtA + 1e-9 * np.trace(AtA) * np.eye(6), A.T @ self.I)
+        contrast = (coef[3] - coef[0]) + (coef[4] - coef[1]) * xs + (coef[5] - coef[2]) * ys
+        return self.I - A @ coef, contrast
+
+    def residuals(self, params):
+        """Residuals (grey levels) of parameters (rvec, tvec, blur, gamma), the lighting solved linearly."""
+        W, _, _, _, x, y = self.white(params[:3], params[3:6], abs(params[6]))
+        return self._lighting(np.maximum(W, 1e-9) ** max(params[7], 0.2), x, y)[0]
+
+    def jacobian(self, params):
+        """(residuals, N x 8 Jacobian): pose through the marker coordinates (finite differences of the cheap ray
+        intersection, then dW/dx, dW/dy in closed form), blur by a finite difference, gamma in closed form; the
+        lighting held at its solution."""
+        rvec, tvec, blur, gamma = params[:3], params[3:6], abs(params[6]), max(params[7], 0.2)
+        W, gx, gy, gb, x, y = self.white(rvec, tvec, blur)
+        Wc = np.maximum(W, 1e-9)
+        Wg = Wc**gamma
+        r, contrast = self._lighting(Wg, x, y)
+        dM_dW = contrast * gamma * Wc ** (gamma - 1.0)
+        J = np.empty((len(r), 8))
+        for k in range(6):
+            h = 1e-6 if k < 3 else 1e-6 * max(abs(params[5]), 1e-3)
+            p = np.array(params[:6], dtype=np.float64)
+            p[k] += h
+            xk, yk, _ = self.marker_xy(p[:3], p[3:6])
+            J[:, k] = -dM_dW * (gx * (xk - x) + gy * (yk - y)) / h
+        J[:, 6] = -dM_dW * gb * (1.0 if params[6] >= 0 else -1.0) * (1.0 if blur > 0.02 else 0.0)
+        J[:, 7] = -contrast * Wg * np.log(Wc)
+        return r, J
+
+
+def select_pixels(gray, camera, grid, marker_size, rvec, tvec, band_px=2.5, max_pixels=800, seed=0):
+    """Pixels within half a cell of the black square and within ``band_px`` of a boundary between cells of
+    different colour (at the given pose): where the image says something about the pose. At most ``max_pixels``
+    (a seeded subsample)."""
+    n_cells = grid.shape[0] - 2
+    cell = marker_size / n_cells
+    m = marker_size / 2 + 0.5 * cell
+    outline = np.array([[-m, m, 0.0], [m, m, 0.0], [m, -m, 0.0], [-m, -m, 0.0]])
+    R = cv2.Rodrigues(np.asarray(rvec, dtype=np.float64))[0]
+    t = np.asarray(tvec, dtype=np.float64)
+    uv = camera.project(outline @ R.T + t)
+    H, W = gray.shape
+    u0, v0 = np.maximum(np.floor(uv.min(axis=0)).astype(int), 0)
+    u1, v1 = np.minimum(np.ceil(uv.max(axis=0)).astype(int), [W - 1, H - 1])
+    if u1 <= u0 or v1 <= v0:
+        return np.empty((0, 2), dtype=np.int64)
+    uu, vv = np.meshgrid(np.arange(u0, u1 + 1), np.arange(v0, v1 + 1))
+    pix = np.column_stack([uu.ravel(), vv.ravel()])
+    und = cv2.undistortPoints(pix.reshape(-1, 1, 2).astype(np.float64), camera.K, camera.dist).reshape(-1, 2)
+    q = np.column_stack([und, np.ones(len(und))]) @ np.linalg.inv(np.column_stack([R[:, 0], R[:, 1], t])).T
+    x, y = q[:, 0] / q[:, 2], q[:, 1] / q[:, 2]
+    side_px = float(np.mean(np.linalg.norm(np.roll(uv, -1, axis=0) - uv, axis=1))) * marker_size / (2 * m)
+    band = band_px * marker_size / max(side_px, 1e-9)  # marker units
+    x_left, y_top = -marker_size / 2 - cell, marker_size / 2 + cell
+    fx, fy = (x - x_left) / cell, (y_top - y) / cell
+    n = grid.shape[0]
+
+    def colour(r, c):
+        inside = (r >= 0) & (r < n) & (c >= 0) & (c < n)
+        out = np.ones(len(r))
+        out[inside] = grid[r[inside], c[inside]]
+        return out
+
+    row, col = np.floor(fy).astype(int), np.floor(fx).astype(int)
+    jx, jy = np.rint(fx).astype(int), np.rint(fy).astype(int)
+    near_v = (np.abs(fx - jx) * cell < band) & (colour(row, jx - 1) != colour(row, jx))
+    near_h = (np.abs(fy - jy) * cell < band) & (colour(jy - 1, col) != colour(jy, col))
+    keep = (np.abs(x) <= m) & (np.abs(y) <= m) & (q[:, 2] > 0) & (near_v | near_h)
+    pix = pix[keep]
+    if len(pix) > max_pixels:
+        pix = pix[np.sort(np.random.default_rng(seed).choice(len(pix), max_pixels, replace=False))]
+    return pix
+
+
+def refine_pose_photometric(
+    gray: np.ndarray,
+    camera: CameraModel,
+    grid: np.ndarray,
+    marker_size: float,
+    rvec: np.ndarray,
+    tvec: np.ndarray,
+    iterations: int = 4,
+    max_pixels: int = 800,
+) -> PhotometricFit | None:
+    """Levenberg-Marquardt on (rvec, tvec, blur, gamma) from the given pose; None when too few pixels are usable."""
+    pix = select_pixels(gray, camera, grid, marker_size, rvec, tvec, max_pixels=max_pixels)
+    if len(pix) < 40:
+        return None
+    model = _Model(gray, camera, grid, marker_size, pix)
+    x = np.concatenate([np.asarray(rvec, float).reshape(3), np.asarray(tvec, float).reshape(3), [0.5, 1.0]])
+    r = model.residuals(x)
+    cost = float(r @ r)
+    rms_start = math.sqrt(cost / len(r))
+    lam = 1e-3
+    for _ in range(iterations):
+        r, J = model.jacobian(x)
+        cost = float(r @ r)
+        A = J.T @ J
+        gvec = J.T @ r
+        improved = False
+        for _ in range(5):
+            try:
+                step = np.linalg.solve(A + lam * np.diag(np.diag(A) + 1e-12), -gvec)
+            except np.linalg.LinAlgError:
+                return None
+            xn = x + step
+            rn = model.residuals(xn)
+            cn = float(rn @ rn)
+            if cn < cost:
+                x, cost, lam, improved = xn, cn, max(lam / 3, 1e-7), True
+                break
+            lam *= 5
+        if not improved or np.abs(step[:3]).max() < 1e-5:
+            break
+    r = model.residuals(x)
+    cost = float(r @ r)
+    if not np.all(np.isfinite(x)):
+        return None
+    return PhotometricFit(
+        x[:3].copy(),
+        x[3:6].copy(),
+        float(abs(x[6])),
+        float(max(x[7], 0.2)),
+        math.sqrt(cost / len(r)),
+        rms_start,
+        int(len(r)),
+    )
