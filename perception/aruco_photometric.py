@@ -225,7 +225,7 @@ class _Model:
         AtA = A.T @ A
         coef = np.linalg.solve(AtA + 1e-9 * np.trace(AtA) * np.eye(6), A.T @ self.I)
         contrast = (coef[3] - coef[0]) + (coef[4] - coef[1]) * xs + (coef[5] - coef[2]) * ys
-        return self.I - A @ coef, contrast
+        return self.I - A @ coef, contrast, A
 
     def residuals(self, params):
         """Residuals (grey levels) of parameters (rvec, tvec, blur, gamma), the lighting solved linearly."""
@@ -233,16 +233,18 @@ class _Model:
         return self._lighting(np.maximum(W, 1e-9) ** max(params[7], 0.2), x, y)[0]
 
     def jacobian(self, params):
-        """(residuals, N x 8 Jacobian): pose through the marker coordinates (finite differences of the cheap ray
-        intersection, then dW/dx, dW/dy in closed form), blur by a finite difference, gamma in closed form; the
-        lighting held at its solution."""
+        """(residuals, N x 14 Jacobian): pose through the marker coordinates (finite differences of the cheap ray
+        intersection, then dW/dx, dW/dy in closed form), blur and gamma in closed form, then the 6 lighting
+        coefficients (at their linear solution): solving for all together keeps the coupling of tilt and lighting
+        gradient in each step (holding the lighting fixed converges slowly along it)."""
         rvec, tvec, blur, gamma = params[:3], params[3:6], abs(params[6]), max(params[7], 0.2)
         W, gx, gy, gb, x, y = self.white(rvec, tvec, blur)
         Wc = np.maximum(W, 1e-9)
         Wg = Wc**gamma
-        r, contrast = self._lighting(Wg, x, y)
+        r, contrast, A = self._lighting(Wg, x, y)
         dM_dW = contrast * gamma * Wc ** (gamma - 1.0)
-        J = np.empty((len(r), 8))
+        J = np.empty((len(r), 14))
+        J[:, 8:] = -A
         for k in range(6):
             h = 1e-6 if k < 3 else 1e-6 * max(abs(params[5]), 1e-3)
             p = np.array(params[:6], dtype=np.float64)
@@ -305,7 +307,7 @@ def refine_pose_photometric(
     marker_size: float,
     rvec: np.ndarray,
     tvec: np.ndarray,
-    iterations: int = 4,
+    iterations: int = 3,
     max_pixels: int = 800,
 ) -> PhotometricFit | None:
     """Levenberg-Marquardt on (rvec, tvec, blur, gamma) from the given pose; None when too few pixels are usable."""
@@ -314,13 +316,13 @@ def refine_pose_photometric(
         return None
     model = _Model(gray, camera, grid, marker_size, pix)
     x = np.concatenate([np.asarray(rvec, float).reshape(3), np.asarray(tvec, float).reshape(3), [0.5, 1.0]])
-    r = model.residuals(x)
-    cost = float(r @ r)
-    rms_start = math.sqrt(cost / len(r))
-    lam = 1e-3
+    rms_start = None
+    lam = 1e-4
     for _ in range(iterations):
         r, J = model.jacobian(x)
         cost = float(r @ r)
+        if rms_start is None:
+            rms_start = math.sqrt(cost / len(r))
         A = J.T @ J
         gvec = J.T @ r
         improved = False
@@ -329,7 +331,7 @@ def refine_pose_photometric(
                 step = np.linalg.solve(A + lam * np.diag(np.diag(A) + 1e-12), -gvec)
             except np.linalg.LinAlgError:
                 return None
-            xn = x + step
+            xn = x + step[:8]  # the lighting is solved anew for every evaluation
             rn = model.residuals(xn)
             cn = float(rn @ rn)
             if cn < cost:
@@ -338,8 +340,6 @@ def refine_pose_photometric(
             lam *= 5
         if not improved or np.abs(step[:3]).max() < 1e-5:
             break
-    r = model.residuals(x)
-    cost = float(r @ r)
     if not np.all(np.isfinite(x)):
         return None
     return PhotometricFit(
@@ -347,7 +347,7 @@ def refine_pose_photometric(
         x[3:6].copy(),
         float(abs(x[6])),
         float(max(x[7], 0.2)),
-        math.sqrt(cost / len(r)),
+        math.sqrt(cost / len(model.I)),
         rms_start,
-        int(len(r)),
+        int(len(model.I)),
     )
