@@ -12,6 +12,9 @@ other one) is then refined on sub-pixel points of every black/white cell boundar
 (:func:`pattern_edges`, :func:`pattern_edge_points`, :func:`refine_pose_by_pattern`): four corners of a 20-60 px
 square pin the tilt of a square-on marker only to several degrees; the ~25x more edge points pin it to about one.
 A frame's edge residuals overturn the sequence's choice only when clearly lower (``_PATTERN_TRACKED_RATIO``).
+Markers whose cells are at most ``photometric_max_cell_px`` wide are then refined photometrically
+(:mod:`perception.aruco_photometric`: the whole pattern rendered through the camera with a fitted blur, intensity
+exponent and uneven lighting), which is what keeps the tilt within a few degrees at 3-4 m and under optical blur.
 
 Frames: ``T_cam_marker`` maps marker coordinates to the OpenCV camera frame (x right, y down, z forward). The marker
 frame is OpenCV's ArUco one: origin at the centre, x to the right and y up on the printed face, z out of the face.

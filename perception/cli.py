@@ -28,6 +28,11 @@ def _parser() -> argparse.ArgumentParser:
         help="fit the pose to every cell edge of the marker (default; steadier tilt at range) or to its 4 corners",
     )
     d.add_argument(
+        "--no-photometric",
+        action="store_true",
+        help="do not refine the pose of small markers (cells up to 6 px) on the whole rendered pattern",
+    )
+    d.add_argument(
         "--min-side", type=float, default=0.0, help="drop markers with a side shorter than this (px)"
     )
     d.add_argument(
@@ -105,6 +110,7 @@ def main(argv: list[str] | None = None) -> int:
             refinement=args.refinement,
             edge_refinement=not args.no_edge_refinement,
             pose_points=args.pose_points,
+            photometric=not args.no_photometric,
             min_side_px=args.min_side,
             max_skew_deg=args.max_skew,
         )

@@ -34,6 +34,7 @@ DEFAULTS = {
     "marker_size": 0.0625,
     "dictionary": "DICT_ARUCO_ORIGINAL",
     "pose_points": "pattern",  # ArucoConfig.pose_points: "pattern" (every cell edge) or "corners"
+    "photometric": True,  # ArucoConfig.photometric: small markers refined on the whole rendered pattern
     "camera_frame": "",
     "image_topic": "/camera/image_raw",
     "camera_info_topic": "/camera/camera_info",
@@ -50,7 +51,10 @@ class ArucoNode(Node):
         p = {k: self.get_parameter(k).value for k in DEFAULTS}
         self.marker_size = float(p["marker_size"])
         self.config = ArucoConfig(
-            dictionary=str(p["dictionary"]), marker_size=self.marker_size, pose_points=str(p["pose_points"])
+            dictionary=str(p["dictionary"]),
+            marker_size=self.marker_size,
+            pose_points=str(p["pose_points"]),
+            photometric=bool(p["photometric"]),
         )
         self.camera_frame = str(p["camera_frame"])
         self.detector: ArucoDetector | None = None
