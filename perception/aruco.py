@@ -137,6 +137,12 @@ class ArucoConfig:
     detect_inverted: bool = False  # OpenCV detectInvertedMarker
     # OpenCV's default 3 px loses markers whose quiet zone reaches the image edge (seen in the simulator, 0.5 m)
     min_distance_to_border: int = 1
+    # Reading the bits: each candidate is warped to this many pixels per cell and only the middle of each cell counts
+    # (OpenCV's perspectiveRemovePixelPerCell / perspectiveRemoveIgnoredMarginPerCell, defaults 4 and 0.13). On
+    # blurred, gamma-encoded frames of cells of 3-4 px the defaults misread a bit: 0.15 m marker at 2-3 m, blur
+    # 0.8 px, encoding 1/2.2: 3 of 12 views read with the defaults, 9 of 12 with 10 and 0.3.
+    bit_pixels_per_cell: int = 10
+    bit_cell_margin: float = 0.3
     # Points the pose is fitted to: "pattern" (the IPPE pose refined by Gauss-Newton on sub-pixel edge points of every
     # black/white cell boundary of the marker's bit grid, quiet zone included: about 25x the points, which is what
     # pins the tilt of a marker seen square-on at range) or "corners" (IPPE on the 4 outer corners only). Markers
@@ -166,6 +172,11 @@ class ArucoConfig:
             raise ArucoError(f"edge_iterations must be >= 0, got {self.edge_iterations}")
         if self.pose_points not in POSE_POINTS:
             raise ArucoError(f"unknown pose_points '{self.pose_points}'; valid: {', '.join(POSE_POINTS)}")
+        if self.bit_pixels_per_cell < 1 or not 0.0 <= self.bit_cell_margin < 0.5:
+            raise ArucoError(
+                f"bit_pixels_per_cell must be >= 1 and bit_cell_margin in [0, 0.5), got {self.bit_pixels_per_cell}, "
+                f"{self.bit_cell_margin}"
+            )
         if self.subpix_window < 1:
             raise ArucoError(f"subpix_window must be >= 1, got {self.subpix_window}")
 
@@ -543,6 +554,8 @@ class ArucoDetector:
         params.cornerRefinementMinAccuracy = float(config.subpix_min_accuracy)
         params.detectInvertedMarker = bool(config.detect_inverted)
         params.minDistanceToBorder = int(config.min_distance_to_border)
+        params.perspectiveRemovePixelPerCell = int(config.bit_pixels_per_cell)
+        params.perspectiveRemoveIgnoredMarginPerCell = float(config.bit_cell_margin)
         self._detector = cv2.aruco.ArucoDetector(get_dictionary(config.dictionary), params)
         self._bits = marker_bits(config.dictionary) + 2
         self._object_points = (
