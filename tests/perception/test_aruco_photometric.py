@@ -100,3 +100,28 @@ def test_the_detector_uses_it_for_small_cells_only_and_can_turn_it_off():
     on = ArucoDetector(ArucoConfig(marker_size=SIZE), cam).detect(near)[0]
     off = ArucoDetector(ArucoConfig(marker_size=SIZE, photometric=False), cam).detect(near)[0]
     np.testing.assert_array_equal(on.rvec, off.rvec)
+
+
+def test_bits_of_blurred_gamma_encoded_small_markers_are_read():
+    """Blur 0.8 px and an encoding of 1/2.2 at 2-3 m (cells of 3-4 px): reading each cell's middle at 10 px per cell
+    (the defaults) finds the marker in most views; OpenCV's own bit reading (4 px per cell, 13 % margins) misreads."""
+    views = [_sim_view(d, 0.8, 2.2, s) for d in (2.0, 2.5, 3.0) for s in range(4)]
+
+    def found(**kw):
+        return sum(
+            any(d.id == 7 for d in ArucoDetector(ArucoConfig(marker_size=SIZE, **kw), cam).detect(img))
+            for img, cam, _ in views
+        )
+
+    assert found() >= 8
+    assert found(bit_pixels_per_cell=4, bit_cell_margin=0.13) <= 5
+
+
+@pytest.mark.parametrize(
+    ("key", "value"), [("bit_pixels_per_cell", 0), ("bit_cell_margin", 0.5), ("bit_cell_margin", -0.1)]
+)
+def test_bit_reading_settings_are_checked(key, value):
+    from perception.aruco import ArucoError
+
+    with pytest.raises(ArucoError, match=key):
+        ArucoConfig(**{key: value})
