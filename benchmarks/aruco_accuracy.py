@@ -18,7 +18,7 @@ camera's defaults). Detection time per frame (OpenCV on one thread): CPU time of
 time, per frame the median of 25 calls, on ten frames.
 
     .venv/bin/python benchmarks/aruco_accuracy.py [--out out/aruco_accuracy] [--samples 3] [--supersample 3]
-        [--noise 2] [--renderer raster|tiny] [--pose-points pattern|corners] [--no-second]
+        [--noise 2] [--blur 0] [--renderer raster|tiny] [--pose-points pattern|corners] [--no-second]
 
 Prints tables, writes ``aruco_accuracy_main.png``, ``aruco_accuracy_ss1.png`` and ``results.json`` to ``--out``; the
 last line is one JSON object.
@@ -96,9 +96,10 @@ def measure(det: ArucoDetector, bgr: np.ndarray, T_true: np.ndarray, t: float | 
     }
 
 
-def sweep(world: World, det: ArucoDetector, samples: int, seed: int, noise: float = 0.0):
+def sweep(world: World, det: ArucoDetector, samples: int, seed: int, noise: float = 0.0, blur: float = 0.0):
     """Single frames over the (distance, angle) grid, then one sequence per angle (0.5 -> 4 m, 0.1 m steps);
-    ``noise``: standard deviation (grey levels) of the Gaussian noise added to each frame."""
+    ``noise``: standard deviation (grey levels) of the Gaussian noise added to each frame, after a Gaussian blur of
+    ``blur`` px (optics out of focus)."""
     rng = np.random.default_rng(seed)
     noise_rng = np.random.default_rng(seed + 1)  # the views stay the same whatever the noise
     T_wm = world.markers[0].T_world_marker
@@ -107,7 +108,11 @@ def sweep(world: World, det: ArucoDetector, samples: int, seed: int, noise: floa
 
     def frame(T_wc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         rgb, _ = world.camera.render(T_wc)
-        if noise > 0:
+        if blur > 0:
+            import cv2
+
+            rgb = cv2.GaussianBlur(rgb.astype(np.float32), (0, 0), blur)
+        if noise > 0 or blur > 0:
             grey_noise = noise_rng.normal(0.0, noise, rgb.shape[:2])[:, :, None]
             rgb = np.clip(np.rint(rgb + grey_noise), 0, 255).astype(np.uint8)
         return np.ascontiguousarray(rgb[:, :, ::-1]), np.linalg.inv(T_wc) @ T_wm
@@ -174,6 +179,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--noise", type=float, default=2.0, help="grey-level noise std of the main sweep's frames"
     )
+    ap.add_argument("--blur", type=float, default=0.0, help="Gaussian blur (px) of the main sweep's frames")
     ap.add_argument(
         "--renderer", choices=("raster", "tiny"), default="raster", help="the sim camera's renderer"
     )
@@ -202,7 +208,7 @@ def main(argv: list[str] | None = None) -> int:
         K = worlds[0].camera.K
         camera = CameraModel.from_projection_matrix(projection_matrix(K, W, H), W, H)  # the renderer's camera
         det = ArucoDetector(config, camera)
-        cells, seq = sweep(worlds[0], det, args.samples, args.seed, args.noise)
+        cells, seq = sweep(worlds[0], det, args.samples, args.seed, args.noise, args.blur)
         T_wm = worlds[0].markers[0].T_world_marker
         timing_frames = [
             np.ascontiguousarray(worlds[0].camera.render(camera_pose(T_wm, d, a, T_wm[:3, 3]))[0][:, :, ::-1])
@@ -219,6 +225,7 @@ def main(argv: list[str] | None = None) -> int:
     summary["supersample"] = args.supersample
     summary["pose_points"] = args.pose_points
     summary["noise"] = args.noise
+    summary["blur"] = args.blur
     summary["renderer"] = args.renderer
     summary["cpu_ms_per_frame_median"] = timing["cpu_ms_median"]
     summary["cpu_ms_per_frame_max"] = timing["cpu_ms_max"]
@@ -226,6 +233,7 @@ def main(argv: list[str] | None = None) -> int:
     summary["wall_ms_per_frame_max"] = timing["wall_ms_max"]
     summary["targets"]["le_10ms_per_frame"] = timing["cpu_ms_max"] <= 10.0
     label = f"{args.renderer}, {args.supersample}x{args.supersample} samples per pixel, noise {args.noise:g}"
+    label += f", blur {args.blur:g} px" if args.blur > 0 else ""
     print(f"== camera: {label}")
     print_table(cells, seq)
     plot(cells, seq, out / "aruco_accuracy_main.png", label)
