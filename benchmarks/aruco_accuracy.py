@@ -31,6 +31,7 @@ import json
 import time
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from perception.aruco import ArucoConfig, ArucoDetector, rotation_angle_deg
@@ -109,8 +110,6 @@ def sweep(world: World, det: ArucoDetector, samples: int, seed: int, noise: floa
     def frame(T_wc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         rgb, _ = world.camera.render(T_wc)
         if blur > 0:
-            import cv2
-
             rgb = cv2.GaussianBlur(rgb.astype(np.float32), (0, 0), blur)
         if noise > 0 or blur > 0:
             grey_noise = noise_rng.normal(0.0, noise, rgb.shape[:2])[:, :, None]
@@ -144,8 +143,6 @@ def time_detection(det: ArucoDetector, frames: list[np.ndarray], repeats: int = 
     """Detection with pose per 640 x 480 frame, OpenCV on one thread: wall-clock ms (per frame the median of
     ``repeats`` calls) and CPU ms of the calling thread (unaffected by other processes on a shared machine); the
     median and maximum over frames."""
-    import cv2
-
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
     wall, cpu = [], []

@@ -655,11 +655,7 @@ class ArucoDetector:
             if rotation_angle_deg(R, sol.T_cam_marker[:3, :3]) > _PATTERN_MAX_TURN_DEG or tvec[2] <= 0:
                 refined.append((sol, np.inf))
                 continue
-            T = np.eye(4)
-            T[:3, :3], T[:3, 3] = R, tvec
-            proj = cv2.projectPoints(self._object_points, rvec, tvec, self.camera.K, self.camera.dist)[0]
-            err = float(np.sqrt(np.mean(np.sum((proj.reshape(4, 2) - det.corners) ** 2, axis=1))))
-            refined.append((PoseSolution(rvec, tvec, T, err), rms))
+            refined.append((self._pose_solution(rvec, R, tvec, det.corners), rms))
         if not np.isfinite(refined[0][1]):
             return det
         k, choice = 0, det.choice
@@ -697,12 +693,16 @@ class ArucoDetector:
             fit.tvec - det.tvec
         ) > 0.02 * np.linalg.norm(det.tvec):
             return det
-        T = np.eye(4)
-        T[:3, :3], T[:3, 3] = R, fit.tvec
-        proj = cv2.projectPoints(self._object_points, fit.rvec, fit.tvec, self.camera.K, self.camera.dist)[0]
-        err = float(np.sqrt(np.mean(np.sum((proj.reshape(4, 2) - det.corners) ** 2, axis=1))))
-        best = PoseSolution(fit.rvec, fit.tvec, T, err)
+        best = self._pose_solution(fit.rvec, R, fit.tvec, det.corners)
         return self._adopt_pose(det, best, det.alternatives, det.choice)
+
+    def _pose_solution(self, rvec, R, tvec, corners: np.ndarray) -> PoseSolution:
+        """A refined pose with its 4 x 4 transform and its RMS reprojection error on the 4 corners (px)."""
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R, tvec
+        proj = cv2.projectPoints(self._object_points, rvec, tvec, self.camera.K, self.camera.dist)[0]
+        err = float(np.sqrt(np.mean(np.sum((proj.reshape(4, 2) - corners) ** 2, axis=1))))
+        return PoseSolution(rvec, tvec, T, err)
 
     def from_corners(self, marker_id: int, corners: np.ndarray, t: float | None = None) -> MarkerDetection:
         """A detection (with pose when possible) from given corners (4 x 2, TL TR BR BL); updates the pose memory."""

@@ -89,7 +89,7 @@ def _white_fraction(xm, ym, ax, ay, sx, sy, white, x_left, y_top, cell, out, dx,
         kx = min(3, int(math.ceil((3.0 * sx[i] + ax[i]) / cell)))
         ky = min(3, int(math.ceil((3.0 * sy[i] + ay[i]) / cell)))
         # steps at the column boundaries x_left + c cell (c = j0 - kx .. j0 + kx + 1), as seen from the point:
-        # B(boundary - x) is the weight left of the boundary... the column weight is B(right) - B(left)
+        # B(boundary - x): the share of the blurred pixel left of the boundary; a column's weight is B(right) - B(left)
         for k in range(2 * kx + 2):
             b, d, e = _box_phi(x_left + (j0 - kx + k) * cell - xm[i], ax[i], sx[i])
             bx[k], dbx[k], sbx[k] = b, d, e * sx[i]
@@ -164,6 +164,26 @@ def _plane_coords(rays, Hinv, Hm, fx, fy, out):
         out[4, i], out[5, i] = math.hypot(i00, i01), math.hypot(i10, i11)
 
 
+def _pixel_rays(pixels: np.ndarray, camera: CameraModel) -> np.ndarray:
+    """N x 3 undistorted rays (x, y, 1) of integer pixel centres."""
+    und = cv2.undistortPoints(pixels.reshape(-1, 1, 2).astype(np.float64), camera.K, camera.dist).reshape(
+        -1, 2
+    )
+    return np.column_stack([und, np.ones(len(und))])
+
+
+def _plane_homography(rvec, tvec) -> np.ndarray:
+    """The 3 x 3 map of marker-plane points (x, y, 1) to camera rays for a pose."""
+    R = cv2.Rodrigues(np.asarray(rvec, dtype=np.float64))[0]
+    return np.column_stack([R[:, 0], R[:, 1], np.asarray(tvec, dtype=np.float64)])
+
+
+def _plane_xy(rays: np.ndarray, Hm: np.ndarray):
+    """Where each ray meets the marker plane, in marker coordinates, and whether it does so in front of the camera."""
+    q = rays @ np.linalg.inv(Hm).T
+    return q[:, 0] / q[:, 2], q[:, 1] / q[:, 2], q[:, 2] > 0
+
+
 def white_grid(black_cells: np.ndarray) -> np.ndarray:
     """The marker's cells (True = black, border included) inside a one-cell white ring, as floats (1 = white)."""
     b = np.asarray(black_cells, dtype=bool)
@@ -183,26 +203,20 @@ class _Model:
         self.size = marker_size
         self.x_left = -marker_size / 2 - self.cell
         self.y_top = marker_size / 2 + self.cell
-        self.uv = pixels.astype(np.float64)
         self.I = gray[pixels[:, 1], pixels[:, 0]].astype(np.float64)
-        und = cv2.undistortPoints(self.uv.reshape(-1, 1, 2), camera.K, camera.dist).reshape(-1, 2)
-        self.rays = np.column_stack([und, np.ones(len(und))])
+        self.rays = _pixel_rays(pixels, camera)
         self.fx, self.fy = float(camera.K[0, 0]), float(camera.K[1, 1])
 
     def marker_xy(self, rvec, tvec):
         """(x, y) on the marker plane of each pixel's ray, and the plane-to-ray homography."""
-        R = cv2.Rodrigues(np.asarray(rvec, dtype=np.float64))[0]
-        Hm = np.column_stack(
-            [R[:, 0], R[:, 1], np.asarray(tvec, dtype=np.float64)]
-        )  # marker (x, y, 1) -> ray
-        q = self.rays @ np.linalg.inv(Hm).T
-        return q[:, 0] / q[:, 2], q[:, 1] / q[:, 2], Hm
+        Hm = _plane_homography(rvec, tvec)
+        x, y, _ = _plane_xy(self.rays, Hm)
+        return x, y, Hm
 
     def marker_coords(self, rvec, tvec):
         """(x, y) on the marker plane of each pixel's ray, the pixel's box half-widths and the blur's std factors
         there (marker units per px)."""
-        R = cv2.Rodrigues(np.asarray(rvec, dtype=np.float64))[0]
-        Hm = np.column_stack([R[:, 0], R[:, 1], np.asarray(tvec, dtype=np.float64)])
+        Hm = _plane_homography(rvec, tvec)
         n = len(self.rays)
         out = np.empty((6, n))
         _plane_coords(self.rays, np.linalg.inv(Hm), Hm, self.fx, self.fy, out)
@@ -264,9 +278,8 @@ def select_pixels(gray, camera, grid, marker_size, rvec, tvec, band_px=2.5, max_
     cell = marker_size / n_cells
     m = marker_size / 2 + 0.5 * cell
     outline = np.array([[-m, m, 0.0], [m, m, 0.0], [m, -m, 0.0], [-m, -m, 0.0]])
-    R = cv2.Rodrigues(np.asarray(rvec, dtype=np.float64))[0]
-    t = np.asarray(tvec, dtype=np.float64)
-    uv = camera.project(outline @ R.T + t)
+    Hm = _plane_homography(rvec, tvec)
+    uv = camera.project(np.column_stack([outline[:, :2], np.ones(4)]) @ Hm.T)
     H, W = gray.shape
     u0, v0 = np.maximum(np.floor(uv.min(axis=0)).astype(int), 0)
     u1, v1 = np.minimum(np.ceil(uv.max(axis=0)).astype(int), [W - 1, H - 1])
@@ -274,9 +287,7 @@ def select_pixels(gray, camera, grid, marker_size, rvec, tvec, band_px=2.5, max_
         return np.empty((0, 2), dtype=np.int64)
     uu, vv = np.meshgrid(np.arange(u0, u1 + 1), np.arange(v0, v1 + 1))
     pix = np.column_stack([uu.ravel(), vv.ravel()])
-    und = cv2.undistortPoints(pix.reshape(-1, 1, 2).astype(np.float64), camera.K, camera.dist).reshape(-1, 2)
-    q = np.column_stack([und, np.ones(len(und))]) @ np.linalg.inv(np.column_stack([R[:, 0], R[:, 1], t])).T
-    x, y = q[:, 0] / q[:, 2], q[:, 1] / q[:, 2]
+    x, y, in_front = _plane_xy(_pixel_rays(pix, camera), Hm)
     side_px = float(np.mean(np.linalg.norm(np.roll(uv, -1, axis=0) - uv, axis=1))) * marker_size / (2 * m)
     band = band_px * marker_size / max(side_px, 1e-9)  # marker units
     x_left, y_top = -marker_size / 2 - cell, marker_size / 2 + cell
@@ -293,7 +304,7 @@ def select_pixels(gray, camera, grid, marker_size, rvec, tvec, band_px=2.5, max_
     jx, jy = np.rint(fx).astype(int), np.rint(fy).astype(int)
     near_v = (np.abs(fx - jx) * cell < band) & (colour(row, jx - 1) != colour(row, jx))
     near_h = (np.abs(fy - jy) * cell < band) & (colour(jy - 1, col) != colour(jy, col))
-    keep = (np.abs(x) <= m) & (np.abs(y) <= m) & (q[:, 2] > 0) & (near_v | near_h)
+    keep = (np.abs(x) <= m) & (np.abs(y) <= m) & in_front & (near_v | near_h)
     pix = pix[keep]
     if len(pix) > max_pixels:
         pix = pix[np.sort(np.random.default_rng(seed).choice(len(pix), max_pixels, replace=False))]

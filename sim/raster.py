@@ -35,10 +35,8 @@ class Scene:
     colors: np.ndarray  # N x 3 float, shaded, 0..255
     tex_id: np.ndarray  # N int32, -1: flat colour
     tex_rc: np.ndarray  # N x 3 x 2 float (row, col) texel coordinates of the vertices
-    textures: np.ndarray  # T x S x S uint8 grey (padded)
-    sat: (
-        np.ndarray
-    )  # T x (S + 1) x (S + 1) float64 summed-area tables: sat[t, i, j] = textures[t, :i, :j].sum()
+    # T x (S + 1) x (S + 1) summed-area tables of the (padded, grey) textures: sat[t, i, j] = texture t[:i, :j].sum()
+    sat: np.ndarray
 
 
 class _Builder:
@@ -107,7 +105,6 @@ class _Builder:
             np.asarray(self.colors, dtype=np.float64).reshape(-1, 3),
             np.asarray(self.tex, dtype=np.int32),
             np.asarray(self.rc, dtype=np.float64).reshape(-1, 3, 2),
-            textures,
             sat,
         )
 
