@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import py_trees
 
+from behaviors.errors import BehaviorsError
 from behaviors.interface import RobotInterface, SensorBatch
 from behaviors.nodes import init_blackboard
 from behaviors.tree import TreeConfig, active_branch, active_leaf, build_tree, find
@@ -26,7 +27,7 @@ from perception.mapping import GridConfig, OccupancyGrid
 from perception.slam import ScanMatchingSlam, SlamConfig
 
 
-class MissionError(ValueError):
+class MissionError(BehaviorsError):
     """Bad mission configuration (world, target marker, camera)."""
 
 

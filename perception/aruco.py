@@ -31,6 +31,7 @@ import cv2
 import numpy as np
 
 from perception.camera import CameraModel
+from perception.errors import PerceptionError
 
 # Every predefined dictionary by its OpenCV name (upper-case spellings; the AprilTag mixed-case aliases also resolve).
 DICTIONARIES: dict[str, int] = {
@@ -60,7 +61,7 @@ _PATTERN_TRACKED_RATIO = 0.5
 _PHOTOMETRIC_MAX_TURN_DEG = 12.0  # a photometric refinement turning the pose further than this is discarded
 
 
-class ArucoError(ValueError):
+class ArucoError(PerceptionError):
     """Invalid ArUco configuration or input (unknown dictionary, bad id, wrong image)."""
 
 

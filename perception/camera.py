@@ -14,11 +14,13 @@ from pathlib import Path
 
 import numpy as np
 
+from perception.errors import PerceptionError
+
 # ROS camera_info distortion models that OpenCV's pinhole functions (projectPoints, solvePnP) understand.
 OPENCV_DISTORTION_MODELS = ("plumb_bob", "rational_polynomial")
 
 
-class CameraError(ValueError):
+class CameraError(PerceptionError):
     """A camera model or calibration file is invalid. The message names the file and the key where it applies."""
 
 

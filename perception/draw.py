@@ -22,6 +22,7 @@ import numpy as np
 
 from perception.aruco import ArucoConfig, ArucoDetector, MarkerDetection, generate_marker, marker_bits
 from perception.camera import CameraModel
+from perception.errors import PerceptionError
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".pgm", ".ppm", ".pbm")
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg", ".wmv")
@@ -40,7 +41,7 @@ def no_pose_note(camera: CameraModel | None, marker_size: float | None) -> str |
     return "; ".join(missing) or None
 
 
-class MediaError(ValueError):
+class MediaError(PerceptionError):
     """An input image or video is missing, unreadable or shorter than its header says."""
 
 

@@ -24,13 +24,14 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from perception.errors import PerceptionError
 from perception.event_overlay import EventOverlay
 from tracker.config import TrackerConfig, apply_overrides, preset
 from tracker.metrics import MetricsError, evaluate_tracks
 from tracker.pipeline import ArrayFrame, FrameResult, Tracker
 
 
-class EventFeaturesError(ValueError):
+class EventFeaturesError(PerceptionError):
     """Bad configuration or input of the event feature tracker."""
 
 

@@ -17,10 +17,12 @@ import numba
 import numpy as np
 from scipy import ndimage
 
+from perception.errors import PerceptionError
+
 UNKNOWN, FREE, OCCUPIED = -1, 0, 100  # nav_msgs/OccupancyGrid values
 
 
-class MapError(ValueError):
+class MapError(PerceptionError):
     """Bad map input (shape, file, key)."""
 
 

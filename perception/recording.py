@@ -19,12 +19,13 @@ from pathlib import Path
 
 import numpy as np
 
+from perception.errors import PerceptionError
 from perception.ros.definitions import message_types, schema_text
 
 __all__ = ["McapRecorder", "RunRecorder", "MessageSink", "TOPICS", "Frames", "schema_text", "message_types"]
 
 
-class RecordingError(ValueError):
+class RecordingError(PerceptionError):
     """A recording cannot be written (bad path, unknown topic, closed recorder)."""
 
 

@@ -16,10 +16,11 @@ from typing import NamedTuple
 import numpy as np
 from scipy.spatial import cKDTree
 
+from perception.errors import PerceptionError
 from perception.mapping import OccupancyGrid
 
 
-class SlamError(ValueError):
+class SlamError(PerceptionError):
     """Bad SLAM input."""
 
 

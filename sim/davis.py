@@ -20,12 +20,13 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from sim.errors import SimError
 from sim.event_camera import EventCamera, EventCameraConfig
 from sim.sensors import Camera, CameraConfig
 from tracker.events import EVENT_DTYPE
 
 
-class DavisError(ValueError):
+class DavisError(SimError):
     """Bad DAVIS parameters."""
 
 

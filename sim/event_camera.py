@@ -23,10 +23,11 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from sim.errors import SimError
 from tracker.events import EVENT_DTYPE
 
 
-class EventCameraError(ValueError):
+class EventCameraError(SimError):
     """Bad event-camera parameters or input frames."""
 
 

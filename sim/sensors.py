@@ -13,6 +13,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from sim import camera as cam
+from sim.errors import SimError
 
 
 # ---------------------------------------------------------------------------------------------------- readings
@@ -152,7 +153,7 @@ def camera_config(
     return cam
 
 
-class SizeError(ValueError, argparse.ArgumentTypeError):
+class SizeError(SimError, argparse.ArgumentTypeError):
     """A malformed WIDTHxHEIGHT; also an ``argparse.ArgumentTypeError``, so argparse prints its message."""
 
 

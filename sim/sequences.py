@@ -32,13 +32,14 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from sim.camera import look_at, project, render
+from sim.errors import SimError
 from sim.event_camera import EventCamera, EventCameraConfig, check_motion, plan_sample_times
 from sim.sequence_presets import PRESETS
 from tracker.io import Calibration, write_dataset
 from tracker.tracks import write_tracks
 
 
-class SequenceError(ValueError):
+class SequenceError(SimError):
     """Bad sequence parameters (preset, duration, output folder)."""
 
 

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from sim.errors import SimError
 from sim.markers import DICTIONARIES, dictionary_size, face_frame
 
 WORLDS_DIR = Path(__file__).with_name("worlds")
@@ -24,7 +25,7 @@ ROBOT_RADIUS = 0.178  # m, the Kobuki base (Kobuki user guide: diameter 351.5 mm
 MARKER_STANDOFF = 0.002  # m, the textured quad floats this far in front of its face (no depth fighting)
 
 
-class WorldFileError(ValueError):
+class WorldFileError(SimError):
     """A world file (or spec) is malformed; the message names the file and the key."""
 
 

@@ -15,8 +15,10 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Literal
 
+from tracker.errors import TrackerError
 
-class ConfigError(ValueError):
+
+class ConfigError(TrackerError):
     """A configuration key or value is not what the tracker expects."""
 
 

@@ -11,10 +11,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from tracker.errors import TrackerError
+
 EVENT_DTYPE = np.dtype([("x", np.uint16), ("y", np.uint16), ("t", np.float64), ("p", np.int8)])
 
 
-class EventFormatError(ValueError):
+class EventFormatError(TrackerError):
     """Raised when events (in memory or in a file) are not what the project expects. The message says where."""
 
 

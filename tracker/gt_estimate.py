@@ -18,8 +18,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from tracker.errors import TrackerError
 
-class GtEstimateError(ValueError):
+
+class GtEstimateError(TrackerError):
     """Bad frames or parameters for a ground-truth estimate."""
 
 

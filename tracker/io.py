@@ -25,6 +25,7 @@ import cv2
 import numba
 import numpy as np
 
+from tracker.errors import TrackerError
 from tracker.events import EVENT_DTYPE, EventFormatError, validate_events
 
 CHUNK_BYTES = 8 << 20
@@ -42,7 +43,7 @@ _MESSAGES = {
 }
 
 
-class DatasetError(ValueError):
+class DatasetError(TrackerError):
     """A dataset file is missing or malformed. The message names the file and, where it applies, the line."""
 
 

@@ -33,12 +33,13 @@ from pathlib import Path
 
 import numpy as np
 
+from tracker.errors import TrackerError
 from tracker.tracks import split_tracks
 
 DEFAULT_THRESHOLDS = tuple(range(1, 32))  # px, deep_ev_tracker scripts/benchmark.py: np.arange(1, 32)
 
 
-class MetricsError(ValueError):
+class MetricsError(TrackerError):
     """Bad tracks or parameters for the evaluation."""
 
 

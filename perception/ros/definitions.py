@@ -6,8 +6,10 @@ the field lines with the ``.msg`` files of the installed message wheels.
 
 from __future__ import annotations
 
+from perception.errors import PerceptionError
 
-class DefinitionError(ValueError):
+
+class DefinitionError(PerceptionError):
     """No definition is held for a message type."""
 
 

@@ -15,9 +15,10 @@ import numpy as np
 
 from perception import recording
 from perception.camera import CameraModel
+from perception.errors import PerceptionError
 
 
-class RosMessageError(ValueError):
+class RosMessageError(PerceptionError):
     """A ROS message cannot be converted (unknown type, unsupported encoding, bad field)."""
 
 

@@ -20,12 +20,13 @@ from pathlib import Path
 
 import numpy as np
 
+from perception.errors import PerceptionError
 from perception.recording import Frames, MessageSink, recording_detector_factory
 
 log = logging.getLogger(__name__)
 
 
-class BridgeError(ValueError):
+class BridgeError(PerceptionError):
     """Bad bridge configuration (world, camera, target marker)."""
 
 

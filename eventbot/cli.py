@@ -1,0 +1,42 @@
+"""What every console script shares: ``--version`` and one way of ending on an error.
+
+:func:`run` calls a CLI body and turns the project's errors (:class:`~eventbot.errors.EventbotError`) and
+``OSError`` into a one-line message on stderr and exit status 2; Ctrl-C ends with 130. Anything else is a bug:
+its traceback is shown and the status is 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable
+
+from eventbot import __version__
+from eventbot.errors import EventbotError
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_SIGINT, EXIT_SIGTERM = 0, 1, 2, 130, 143
+
+
+def add_version(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--version", action="version", version=f"{parser.prog} {__version__}")
+
+
+def os_error_message(exc: OSError) -> str:
+    if exc.filename and exc.strerror:
+        return f"{exc.filename}: {exc.strerror}"
+    return str(exc)
+
+
+def run(prog: str, body: Callable[[], int]) -> int:
+    """``body()``'s status, or 2 with ``prog: error: ...`` for bad input, 130 for Ctrl-C."""
+    try:
+        return body()
+    except EventbotError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as exc:
+        print(f"{prog}: error: {os_error_message(exc)}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return EXIT_SIGINT
