@@ -9,17 +9,17 @@ they name; unknown keys are an error naming the key.
 from __future__ import annotations
 
 import dataclasses
-import json
-import tomllib
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
 
-from tracker.errors import TrackerError
+from eventbot import configs
 
-
-class ConfigError(TrackerError):
-    """A configuration key or value is not what the tracker expects."""
+# the config machinery (files, --set, coercion) is the project's one, shared with the mission's config
+ConfigError = configs.ConfigError
+apply_overrides = configs.apply_overrides
+load_config_file = configs.load_config_file
+parse_set = configs.parse_set
 
 
 @dataclass(frozen=True)
@@ -185,98 +185,6 @@ def preset(name: str) -> TrackerConfig:
     if name not in PRESETS:
         raise ConfigError(f"unknown tracker preset {name!r}; expected one of {sorted(PRESETS)}")
     return PRESETS[name]()
-
-
-def _coerce(value: Any, current: Any, key: str) -> Any:
-    if isinstance(current, bool):
-        if isinstance(value, str):
-            low = value.lower()
-            if low in ("1", "true", "yes", "on"):
-                return True
-            if low in ("0", "false", "no", "off"):
-                return False
-            raise ConfigError(f"{key}: expected a boolean, got {value!r}")
-        return bool(value)
-    if isinstance(current, int) and not isinstance(current, bool):
-        try:
-            f = float(value)
-        except (TypeError, ValueError):
-            raise ConfigError(f"{key}: expected an integer, got {value!r}") from None
-        if f != int(f):
-            raise ConfigError(f"{key}: expected an integer, got {value!r}")
-        return int(f)
-    if isinstance(current, float):
-        try:
-            return float(value)
-        except (TypeError, ValueError):
-            raise ConfigError(f"{key}: expected a number, got {value!r}") from None
-    return value
-
-
-def apply_overrides(cfg: Any, overrides: dict[str, Any], prefix: str = "") -> Any:
-    """Return ``cfg`` with the (possibly nested) keys of ``overrides`` replaced; unknown keys raise ConfigError."""
-    names = {f.name for f in fields(cfg)}
-    changes = {}
-    for key, value in overrides.items():
-        head, _, rest = key.partition(".")
-        full = f"{prefix}{head}"
-        if head not in names:
-            raise ConfigError(f"unknown config key {full!r}; expected one of {sorted(names)}")
-        current = getattr(cfg, head)
-        if dataclasses.is_dataclass(current):
-            sub = {rest: value} if rest else value
-            if not isinstance(sub, dict):
-                raise ConfigError(f"{full}: expected a table of keys, got {value!r}")
-            changes[head] = apply_overrides(changes.get(head, current), sub, prefix=f"{full}.")
-        else:
-            if rest:
-                raise ConfigError(f"{full} is a value, not a table (got key {key!r})")
-            changes[head] = _coerce(value, current, full)
-    try:
-        return replace(cfg, **changes)
-    except ConfigError:
-        raise
-    except TypeError as exc:
-        raise ConfigError(f"{prefix or 'config'}: {exc}") from None
-
-
-def load_config_file(path: str | Path) -> dict[str, Any]:
-    """Read a YAML (.yaml/.yml), TOML (.toml) or JSON config file into a nested dict."""
-    path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"{path}: config file not found")
-    text = path.read_text()
-    try:
-        if path.suffix in (".yaml", ".yml"):
-            import yaml
-
-            data = yaml.safe_load(text) or {}
-        elif path.suffix == ".toml":
-            data = tomllib.loads(text)
-        elif path.suffix == ".json":
-            data = json.loads(text)
-        else:
-            raise ConfigError(
-                f"{path}: unknown config format {path.suffix!r} (expected .yaml, .yml, .toml or .json)"
-            )
-    except ConfigError:
-        raise
-    except Exception as exc:  # parse errors of any of the three formats
-        raise ConfigError(f"{path}: cannot parse the config: {exc}") from None
-    if not isinstance(data, dict):
-        raise ConfigError(f"{path}: expected a table of keys at the top level")
-    return data
-
-
-def parse_set(items: list[str]) -> dict[str, str]:
-    """Parse ``key=value`` strings (from ``--set``)."""
-    out = {}
-    for item in items:
-        key, eq, value = item.partition("=")
-        if not eq or not key.strip():
-            raise ConfigError(f"--set {item!r}: expected key=value, e.g. binning.events_per_bin=2000")
-        out[key.strip()] = value.strip()
-    return out
 
 
 def build_config(
