@@ -154,15 +154,12 @@ def load_config_file(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"{path}: config file not found")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError as exc:
-        raise ConfigError(f"{path}: not a text file ({exc.reason} at byte {exc.start})") from None
+    from eventbot.yaml_loading import parse_yaml, read_text_limited
+
+    text = read_text_limited(path, error=ConfigError, what="config file")  # size-checked, UTF-8
     try:
         if path.suffix in (".yaml", ".yml"):
-            import yaml
-
-            data = yaml.safe_load(text) or {}
+            data = parse_yaml(text, str(path), error=ConfigError) or {}  # bounded aliases, no duplicate keys
         elif path.suffix == ".toml":
             data = tomllib.loads(text)
         elif path.suffix == ".json":

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from eventbot.errors import quote
 from perception.errors import PerceptionError
 
 # ROS camera_info distortion models that OpenCV's pinhole functions (projectPoints, solvePnP) understand.
@@ -55,7 +56,7 @@ class CameraModel:
             except (TypeError, ValueError):
                 bad = True
             if bad:
-                raise CameraError(f"CameraModel: {name} must be a positive integer or None, got {v!r}")
+                raise CameraError(f"CameraModel: {name} must be a positive integer or None, got {quote(v)}")
         object.__setattr__(self, "K", K)
         object.__setattr__(self, "dist", dist)
         for name in ("width", "height"):
@@ -159,6 +160,12 @@ def load_opencv_calibration(path: str | os.PathLike) -> CameraModel:
     path = Path(path)
     if not path.is_file():
         raise CameraError(f"{path}: calibration file not found")
+    from eventbot.yaml_loading import MAX_BYTES
+
+    if path.stat().st_size > MAX_BYTES:  # OpenCV parses the whole file into memory first
+        raise CameraError(
+            f"{path}: the calibration file is {path.stat().st_size:,} bytes, more than {MAX_BYTES:,}"
+        )
     try:
         fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
     except (cv2.error, SystemError) as e:  # the binding wraps parse errors in SystemError
@@ -197,15 +204,14 @@ def load_opencv_calibration(path: str | os.PathLike) -> CameraModel:
 def load_ros_camera_info(path: str | os.PathLike) -> CameraModel:
     """ROS ``camera_info`` YAML (camera_calibration_parsers): ``image_width``, ``image_height``,
     ``camera_matrix.data`` (9 values), ``distortion_model``, ``distortion_coefficients.data``."""
-    import yaml
+    from eventbot.yaml_loading import load_yaml
 
     path = Path(path)
     if not path.is_file():
         raise CameraError(f"{path}: calibration file not found")
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as e:
-        raise CameraError(f"{path}: not valid YAML ({e})") from None
+    doc = load_yaml(
+        path, error=CameraError, what="calibration file"
+    )  # bounded size and aliases, no duplicates
     if not isinstance(doc, dict):
         raise CameraError(f"{path}: expected a YAML mapping with camera_info keys, got {type(doc).__name__}")
 
@@ -225,12 +231,12 @@ def load_ros_camera_info(path: str | os.PathLike) -> CameraModel:
         try:
             return np.asarray(value, dtype=np.float64)
         except (TypeError, ValueError):
-            raise CameraError(f"{path}: key '{key}' must hold numbers, got {value!r}") from None
+            raise CameraError(f"{path}: key '{key}' must hold numbers, got {quote(value)}") from None
 
     def integer(key: str) -> int:
         v = get(key)
         if isinstance(v, bool) or not isinstance(v, (int, float)) or int(v) != v or v <= 0:
-            raise CameraError(f"{path}: key '{key}' must be a positive integer, got {v!r}")
+            raise CameraError(f"{path}: key '{key}' must be a positive integer, got {quote(v)}")
         return int(v)
 
     w, h = integer("image_width"), integer("image_height")
@@ -240,7 +246,7 @@ def load_ros_camera_info(path: str | os.PathLike) -> CameraModel:
     model = get("distortion_model")
     if model not in OPENCV_DISTORTION_MODELS:
         raise CameraError(
-            f"{path}: key 'distortion_model' is '{model}'; supported: {', '.join(OPENCV_DISTORTION_MODELS)}"
+            f"{path}: key 'distortion_model' is {quote(model)}; supported: {', '.join(OPENCV_DISTORTION_MODELS)}"
         )
     D = numbers("distortion_coefficients.data", get("distortion_coefficients.data") or [])
     try:
