@@ -89,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         if args.command == "generate":
-            from perception.draw import write_printable_marker
+            from perception.aruco.printable import write_printable_marker
 
             _check_generate(args)
             res = write_printable_marker(
@@ -101,8 +101,8 @@ def main(argv: list[str] | None = None) -> int:
             return 0
 
         from perception.aruco import ArucoConfig
+        from perception.aruco.media import detect_media, no_pose_note
         from perception.camera import load_camera
-        from perception.draw import detect_media, no_pose_note
 
         config = ArucoConfig(
             dictionary=args.dict,

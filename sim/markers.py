@@ -13,26 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-#: The dictionaries that may be named in a world file.
-DICTIONARIES = (
-    "DICT_ARUCO_ORIGINAL",
-    "DICT_4X4_50",
-    "DICT_4X4_100",
-    "DICT_4X4_250",
-    "DICT_4X4_1000",
-    "DICT_5X5_50",
-    "DICT_5X5_100",
-    "DICT_5X5_250",
-    "DICT_5X5_1000",
-    "DICT_6X6_50",
-    "DICT_6X6_100",
-    "DICT_6X6_250",
-    "DICT_6X6_1000",
-    "DICT_7X7_50",
-    "DICT_7X7_100",
-    "DICT_7X7_250",
-    "DICT_7X7_1000",
-)
+# The project's one dictionary registry (numpy and OpenCV only): world files name any of its dictionaries.
+from perception.aruco.dictionaries import DICTIONARIES, dictionary_size  # noqa: F401 (re-exported)
+from perception.aruco.dictionaries import get_dictionary as aruco_dictionary
 
 
 @dataclass(frozen=True, eq=False)
@@ -47,20 +30,6 @@ class MarkerInfo:
     def corners_world(self) -> np.ndarray:
         """4 x 3 world corners of the black square: TL, TR, BR, BL."""
         return marker_corners(self.T_world_marker, self.size)
-
-
-def aruco_dictionary(name: str):
-    """The cv2.aruco dictionary named ``name`` (one of :data:`DICTIONARIES`)."""
-    import cv2
-
-    if name not in DICTIONARIES:
-        raise ValueError(f"unknown ArUco dictionary {name!r}; expected one of {', '.join(DICTIONARIES)}")
-    return cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, name))
-
-
-def dictionary_size(name: str) -> int:
-    """Number of marker ids in a dictionary."""
-    return int(aruco_dictionary(name).bytesList.shape[0])
 
 
 def marker_texture(dictionary: str, marker_id: int, side: float, quiet_zone: float, px_per_cell: int = 12):

@@ -16,9 +16,9 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from perception import recording
+from perception import messages as recording
 from perception.aruco import ArucoConfig, ArucoDetector
-from perception.draw import draw_detections
+from perception.aruco.overlay import draw_detections
 from perception.ros.msgs import (
     RosMessageError,
     camera_model,

@@ -17,8 +17,8 @@ from perception.aruco import (
     rotation_angle_deg,
     square_object_points,
 )
+from perception.aruco.synthetic import render_marker_view
 from perception.camera import CameraModel
-from perception.draw import render_marker_view
 
 W, H = 640, 480
 F = 240.0 / np.tan(np.radians(30.0))  # 60 deg vertical field of view, the simulator's camera

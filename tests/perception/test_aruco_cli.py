@@ -9,9 +9,9 @@ import pytest
 from PIL import Image
 
 from perception.aruco import rotation_angle_deg, square_object_points
+from perception.aruco.synthetic import render_marker_view
 from perception.camera import CameraModel
 from perception.cli import main
-from perception.draw import render_marker_view
 
 W, H = 640, 480
 F = 240.0 / np.tan(np.radians(30.0))

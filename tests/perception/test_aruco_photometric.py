@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from perception.aruco import ArucoConfig, ArucoDetector, generate_marker, rotation_angle_deg
-from perception.aruco_photometric import _box_phi, refine_pose_photometric, white_grid
+from perception.aruco.photometric import _box_phi, refine_pose_photometric, white_grid
 from perception.camera import CameraModel
 
 W, H, SIZE = 640, 480, 0.15

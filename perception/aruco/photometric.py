@@ -1,6 +1,6 @@
 """Photometric refinement of a marker's pose: the whole cell pattern rendered through the camera and fitted to the image.
 
-The edge-point fit (:func:`perception.aruco.refine_pose_by_pattern`) measures each cell boundary on its own intensity
+The edge-point fit (:func:`perception.aruco.pattern_pose.refine_pose_by_pattern`) measures each cell boundary on its own intensity
 profile, which assumes the intensity has settled between neighbouring boundaries. With optical blur and cells of
 2-4 px it has not: neighbouring edges leak into each other's profiles and bias them, which at range shows as tilt.
 Here the image near the boundaries is modelled instead:

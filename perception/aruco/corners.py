@@ -1,0 +1,87 @@
+"""Corner refinement after OpenCV's: straight lines fitted to sub-pixel edge points of each side, intersected."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from perception.camera import CameraModel
+
+
+def _edge_points(
+    g: np.ndarray, a: np.ndarray, b: np.ndarray, outward: np.ndarray, reach: float
+) -> np.ndarray:
+    """Sub-pixel points of the dark-to-light edge between corners a and b (the middle 70 % of the side): along the
+    outward normal, where the intensity profile crosses halfway between its inner and outer ends."""
+    step = 0.25
+    length = float(np.linalg.norm(b - a))
+    m = max(4, int(0.7 * length))
+    base = a + np.linspace(0.15, 0.85, m)[:, None] * (b - a)
+    offs = np.arange(-reach, reach + 1e-9, step)
+    pts = (base[:, None, :] + offs[None, :, None] * outward).astype(np.float32)
+    prof = cv2.remap(g, pts[..., 0], pts[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    lo, hi = prof[:, 0], prof[:, -1]
+    mid = 0.5 * (lo + hi)
+    above = prof >= mid[:, None]
+    j = np.clip(np.argmax(above, axis=1), 1, len(offs) - 1)
+    rows = np.arange(m)
+    p0, p1 = prof[rows, j - 1], prof[rows, j]
+    ok = (hi - lo > 10.0) & above[rows, j] & ~above[rows, j - 1]
+    frac = (mid - p0) / np.maximum(p1 - p0, 1e-6)
+    s = offs[j - 1] + np.clip(frac, 0.0, 1.0) * step
+    return (base + s[:, None] * outward)[ok]
+
+
+def _fit_line(pts: np.ndarray) -> np.ndarray | None:
+    """Homogeneous line (a, b, c), a^2 + b^2 = 1, by total least squares with one round of outlier rejection."""
+    for _ in range(2):
+        if len(pts) < 3:
+            return None
+        mu = pts.mean(axis=0)
+        d = pts - mu
+        normal = np.linalg.eigh(d.T @ d)[1][:, 0]  # the scatter's least direction: the line's normal
+        res = (pts - mu) @ normal
+        scale = 1.4826 * np.median(np.abs(res))
+        keep = np.abs(res) <= 3.0 * scale + 1e-12
+        if keep.all():
+            break
+        pts = pts[keep]
+    return np.array([normal[0], normal[1], -normal @ mu])
+
+
+def refine_corners_by_edges(
+    gray: np.ndarray, corners: np.ndarray, bits: int, camera: CameraModel | None = None
+) -> np.ndarray:
+    """Corners as intersections of lines fitted to the four sides' sub-pixel edge points. With a camera model the
+    lines are fitted in undistorted normalised coordinates (sides are straight there). Returns the input corners
+    when the fit fails or moves a corner further than a module."""
+    g = gray if gray.dtype == np.float32 else gray.astype(np.float32)
+    c = np.asarray(corners, dtype=np.float64)
+    module = float(np.mean(np.linalg.norm(np.roll(c, -1, axis=0) - c, axis=1))) / bits
+    reach = float(np.clip(0.45 * module, 0.75, 3.0))  # stay within the one-module black border
+    centre = c.mean(axis=0)
+    lines = []
+    for i in range(4):
+        a, b = c[i], c[(i + 1) % 4]
+        d = (b - a) / max(float(np.linalg.norm(b - a)), 1e-9)
+        n = np.array([-d[1], d[0]])
+        if np.dot(n, 0.5 * (a + b) - centre) < 0:
+            n = -n
+        pts = _edge_points(g, a, b, n, reach)
+        if camera is not None and len(pts):
+            pts = cv2.undistortPoints(pts.reshape(-1, 1, 2), camera.K, camera.dist).reshape(-1, 2)
+        line = _fit_line(pts)
+        if line is None:
+            return c
+        lines.append(line)
+    out = np.empty((4, 2))
+    for i in range(4):
+        p = np.cross(lines[i - 1], lines[i])
+        if abs(p[2]) < 1e-12:
+            return c
+        out[i] = p[:2] / p[2]
+    if camera is not None:
+        out = camera.project(np.column_stack([out, np.ones(4)]))
+    if not np.all(np.isfinite(out)) or np.max(np.linalg.norm(out - c, axis=1)) > max(1.5, module):
+        return c
+    return out

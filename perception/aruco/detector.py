@@ -1,0 +1,382 @@
+"""ArUco / AprilTag marker detection and pose estimation with the planar ambiguity resolved.
+
+Detection is OpenCV's ``cv2.aruco.ArucoDetector``; the pose of each marker comes from
+``cv2.solvePnPGeneric(..., SOLVEPNP_IPPE_SQUARE)``, which returns the two poses a planar square admits (the true one and
+its mirror about the line of sight). Both are kept. The one reported is the one with the lower reprojection error
+when that error is decisively lower (``ArucoConfig.decisive_ratio`` and ``decisive_gap_px``); otherwise, in a
+sequence, the one whose rotation is closer to the previous pose of the same id (state the detector holds; :meth:`ArucoDetector.reset`
+clears it), and only failing that the lower error.
+
+With ``ArucoConfig.pose_points = "pattern"`` (the default) the chosen pose (and, when the corners did not decide, the
+other one) is then refined on sub-pixel points of every black/white cell boundary of the marker's own bit pattern
+(:func:`pattern_edges`, :func:`pattern_edge_points`, :func:`refine_pose_by_pattern`): four corners of a 20-60 px
+square pin the tilt of a square-on marker only to several degrees; the ~25x more edge points pin it to about one.
+A frame's edge residuals overturn the sequence's choice only when clearly lower (``_PATTERN_TRACKED_RATIO``).
+Markers whose cells are at most ``photometric_max_cell_px`` wide are then refined photometrically
+(:mod:`perception.aruco.photometric`: the whole pattern rendered through the camera with a fitted blur, intensity
+exponent and uneven lighting), which is what keeps the tilt within a few degrees at 3-4 m and under optical blur.
+
+Frames: ``T_cam_marker`` maps marker coordinates to the OpenCV camera frame (x right, y down, z forward). The marker
+frame is OpenCV's ArUco one: origin at the centre, x to the right and y up on the printed face, z out of the face.
+Corners are in OpenCV's order: top-left, top-right, bottom-right, bottom-left of the printed marker.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from perception.aruco.config import REFINEMENTS, ArucoConfig
+from perception.aruco.corners import refine_corners_by_edges
+from perception.aruco.dictionaries import generate_marker, get_dictionary, marker_bits
+from perception.aruco.errors import ArucoError
+from perception.aruco.geometry import quad_shape, rotation_angle_deg, square_object_points
+from perception.aruco.pattern_pose import pattern_edge_points, pattern_edges, refine_pose_by_pattern
+from perception.camera import CameraModel
+
+_PATTERN_MAX_TURN_DEG = 15.0  # a pattern refinement turning the IPPE rotation further than this is discarded
+# The other solution's edge residual (RMS px) must be below this fraction of the chosen one's to override it. Seen in
+# the simulator (1-2.5 m, 0-15 deg, 32 views): right/wrong residual ratios 0.22-0.87, never above 1.
+_PATTERN_DECISIVE_RATIO = 0.8
+# ... and below this fraction when the chosen one is also the one consistent with the previous pose of the same id:
+# at range both mirrored poses fit the edges almost equally (the planar ambiguity is the whole plane's, not only its
+# corners'), so a frame's residuals must be clearly better to overturn the sequence.
+_PATTERN_TRACKED_RATIO = 0.5
+_PHOTOMETRIC_MAX_TURN_DEG = 12.0  # a photometric refinement turning the pose further than this is discarded
+
+
+@dataclass(frozen=True, eq=False)
+class PoseSolution:
+    """One pose of the marker: rotation vector, translation (metres) and the 4x4 camera-from-marker transform."""
+
+    rvec: np.ndarray
+    tvec: np.ndarray
+    T_cam_marker: np.ndarray
+    reprojection_error: float  # RMS over the 4 corners, pixels
+
+    @property
+    def distance(self) -> float:
+        return float(np.linalg.norm(self.tvec))
+
+
+@dataclass(frozen=True, eq=False)
+class MarkerDetection:
+    """One detected marker. Pose fields are None without a camera model or marker size."""
+
+    id: int
+    corners: np.ndarray  # 4 x 2 pixels, TL TR BR BL
+    t: float | None = None
+    rvec: np.ndarray | None = None
+    tvec: np.ndarray | None = None
+    T_cam_marker: np.ndarray | None = None
+    reprojection_error: float | None = None  # px, RMS, of the chosen solution
+    ambiguity_ratio: float | None = None  # chosen / other reprojection error: near 0 clear, near 1 ambiguous
+    alternatives: tuple[PoseSolution, ...] = ()  # the other IPPE solution(s)
+    # how the solution was chosen: "error" (lowest reprojection error, decisively or agreeing with the previous pose),
+    # "previous" (the previous pose of this id overrode the lower error), "error-ambiguous" (lowest error, no memory),
+    # "pattern" (pose_points "pattern": the other solution's clearly lower residual on the cell edges overrode)
+    choice: str | None = None
+    area: float = 0.0  # px^2
+    min_side: float = 0.0  # px
+    skew_deg: float = 0.0  # largest deviation of a corner angle from 90 degrees
+
+    @property
+    def has_pose(self) -> bool:
+        return self.T_cam_marker is not None
+
+    @property
+    def center(self) -> np.ndarray:
+        return self.corners.mean(axis=0)
+
+    def to_dict(self) -> dict:
+        """Plain-value form (JSON-able)."""
+        out = {
+            "id": self.id,
+            "t": self.t,
+            "corners": self.corners.tolist(),
+            "area": self.area,
+            "min_side": self.min_side,
+            "skew_deg": self.skew_deg,
+        }
+        if self.has_pose:
+            out.update(
+                rvec=self.rvec.tolist(),
+                tvec=self.tvec.tolist(),
+                T_cam_marker=self.T_cam_marker.tolist(),
+                reprojection_error=self.reprojection_error,
+                ambiguity_ratio=self.ambiguity_ratio,
+                choice=self.choice,
+                alternatives=[
+                    {
+                        "rvec": a.rvec.tolist(),
+                        "tvec": a.tvec.tolist(),
+                        "reprojection_error": a.reprojection_error,
+                    }
+                    for a in self.alternatives
+                ],
+            )
+        return out
+
+
+def _to_gray(image: np.ndarray) -> np.ndarray:
+    img = np.asarray(image)
+    if img.dtype != np.uint8:
+        raise ArucoError(f"detect: expected a uint8 image, got dtype {img.dtype}")
+    if img.ndim == 2:
+        return img
+    if img.ndim == 3 and img.shape[2] == 3:
+        return cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+    if img.ndim == 3 and img.shape[2] == 4:
+        return cv2.cvtColor(img, cv2.COLOR_BGRA2GRAY)
+    if img.ndim == 3 and img.shape[2] == 1:
+        return img[:, :, 0]
+    raise ArucoError(f"detect: expected a gray (H x W) or BGR (H x W x 3) image, got shape {img.shape}")
+
+
+class ArucoDetector:
+    """Detects markers of one dictionary; with a camera model and marker size, estimates their poses."""
+
+    def __init__(self, config: ArucoConfig | None = None, camera: CameraModel | None = None) -> None:
+        config = ArucoConfig() if config is None else config
+        self.config = config
+        self.camera = camera
+        params = cv2.aruco.DetectorParameters()
+        params.cornerRefinementMethod = REFINEMENTS[config.refinement]
+        params.cornerRefinementWinSize = int(config.subpix_window)
+        params.cornerRefinementMaxIterations = int(config.subpix_max_iterations)
+        params.cornerRefinementMinAccuracy = float(config.subpix_min_accuracy)
+        params.detectInvertedMarker = bool(config.detect_inverted)
+        params.minDistanceToBorder = int(config.min_distance_to_border)
+        params.perspectiveRemovePixelPerCell = int(config.bit_pixels_per_cell)
+        params.perspectiveRemoveIgnoredMarginPerCell = float(config.bit_cell_margin)
+        self._detector = cv2.aruco.ArucoDetector(get_dictionary(config.dictionary), params)
+        self._bits = marker_bits(config.dictionary) + 2
+        self._object_points = (
+            square_object_points(config.marker_size) if config.marker_size is not None else None
+        )
+        self._previous: dict[int, tuple[float | None, np.ndarray]] = {}  # id -> (t, R_cam_marker)
+        self._pattern_edges: dict[int, np.ndarray] = {}  # id -> pattern_edges(...)
+        self._white_grids: dict[int, np.ndarray] = {}  # id -> photometric.white_grid(...)
+
+    @property
+    def can_estimate_pose(self) -> bool:
+        return self.camera is not None and self._object_points is not None
+
+    def reset(self) -> None:
+        """Forget the previous poses (start of a new sequence)."""
+        self._previous.clear()
+
+    def detect(self, image: np.ndarray, t: float | None = None) -> list[MarkerDetection]:
+        """Markers in a gray or BGR uint8 image, sorted by id; ``t`` (seconds) dates the per-id pose memory."""
+        gray = _to_gray(image)
+        cam = self.camera
+        if cam is not None and cam.size is not None and cam.size != (gray.shape[1], gray.shape[0]):
+            raise ArucoError(
+                f"detect: the image is {gray.shape[1]} x {gray.shape[0]} but the camera model is "
+                f"{cam.width} x {cam.height}"
+            )
+        corners_list, ids, _ = self._detector.detectMarkers(gray)
+        if ids is None or len(ids) == 0:
+            return []
+        out = []
+        pattern = self.config.pose_points == "pattern" and self.can_estimate_pose
+        g = gray.astype(np.float32) if (self.config.edge_refinement or pattern) else gray
+        for c, mid in sorted(zip(corners_list, ids.reshape(-1)), key=lambda p: int(p[1])):
+            corners = np.asarray(c, dtype=np.float64).reshape(4, 2)
+            if self.config.edge_refinement:
+                for _ in range(self.config.edge_iterations):
+                    corners = refine_corners_by_edges(g, corners, self._bits, cam)
+            _, min_side, skew = quad_shape(corners)
+            if min_side < self.config.min_side_px or skew > self.config.max_skew_deg:
+                continue
+            det = self.from_corners(int(mid), corners, t)
+            if pattern and det.has_pose:
+                det = self._refine_by_pattern(g, det)
+                if self.config.photometric:
+                    det = self._refine_photometric(gray, det)
+            out.append(det)
+        return out
+
+    def _refine_by_pattern(self, g: np.ndarray, det: MarkerDetection) -> MarkerDetection:
+        """Both IPPE poses refined on the marker's cell edges (:func:`refine_pose_by_pattern`). A refinement that
+        fails or turns its rotation further than ``_PATTERN_MAX_TURN_DEG`` (left its basin) keeps the IPPE pose.
+        When the 4-corner errors did not decide (choice not decisive), the other solution wins if its edge residual
+        is below ``_PATTERN_DECISIVE_RATIO`` times the chosen one's (choice "pattern"), or below
+        ``_PATTERN_TRACKED_RATIO`` times when the chosen one is the one consistent with this id's previous pose."""
+        edges = self._pattern_edges.get(det.id)
+        if edges is None:
+            edges = pattern_edges(self.config.dictionary, det.id, self.config.marker_size)
+            self._pattern_edges[det.id] = edges
+        cands = [
+            PoseSolution(det.rvec, det.tvec, det.T_cam_marker, det.reprojection_error),
+            *det.alternatives,
+        ]
+        gap = min((a.reprojection_error for a in det.alternatives), default=np.inf) - det.reprojection_error
+        decisive = (
+            det.choice == "error"
+            and (det.ambiguity_ratio or 0.0) < self.config.decisive_ratio
+            and gap > self.config.decisive_gap_px
+        )
+        if decisive:
+            cands = cands[:1]  # the corners decided: only the chosen pose is refined
+        R0, t0 = det.T_cam_marker[:3, :3], det.T_cam_marker[:3, 3]
+
+        def project(
+            XY: np.ndarray,
+        ) -> np.ndarray:  # marker plane -> pixels through the chosen pose and the camera
+            return self.camera.project(XY @ R0[:, :2].T + t0)
+
+        found = pattern_edge_points(
+            g,
+            det.corners,
+            edges,
+            self._bits,
+            self.config.marker_size,
+            self.config.pattern_min_cell_px,
+            project=project,
+        )
+        if found is None:
+            return det
+        refined: list[tuple[PoseSolution, float]] = []
+        for sol in cands:
+            res = refine_pose_by_pattern(found[0], found[1], edges, self.camera, sol.rvec, sol.tvec)
+            if res is None:
+                refined.append((sol, np.inf))
+                continue
+            rvec, tvec, rms = res[0], res[1], res[2]
+            R = cv2.Rodrigues(rvec)[0]
+            if rotation_angle_deg(R, sol.T_cam_marker[:3, :3]) > _PATTERN_MAX_TURN_DEG or tvec[2] <= 0:
+                refined.append((sol, np.inf))
+                continue
+            refined.append((self._pose_solution(rvec, R, tvec, det.corners), rms))
+        if not np.isfinite(refined[0][1]):
+            return det
+        k, choice = 0, det.choice
+        ratio = _PATTERN_DECISIVE_RATIO
+        prev = self._fresh_previous(det)
+        if prev is not None and len(refined) > 1:
+            angles = [rotation_angle_deg(prev, r[0].T_cam_marker[:3, :3]) for r in refined]
+            if int(np.argmin(angles)) == 0 and angles[0] <= self.config.track_max_angle_deg:
+                ratio = _PATTERN_TRACKED_RATIO
+        for i in range(1, len(refined)):
+            if refined[i][1] < ratio * refined[k][1]:
+                k, choice = i, "pattern"
+        best = refined[k][0]
+        others = tuple(r[0] for i, r in enumerate(refined) if i != k) if not decisive else det.alternatives
+        return self._adopt_pose(det, best, others, choice)
+
+    def _refine_photometric(self, gray: np.ndarray, det: MarkerDetection) -> MarkerDetection:
+        """The pose refined by :func:`perception.aruco.photometric.refine_pose_photometric` when the marker's cells
+        are at most ``photometric_max_cell_px`` wide; kept only when the fit lowered its residual and moved the pose
+        by less than ``_PHOTOMETRIC_MAX_TURN_DEG`` and 2 % of the distance (otherwise the pose stays)."""
+        from perception.aruco.photometric import refine_pose_photometric, white_grid
+
+        cell_px = float(np.mean(np.linalg.norm(np.roll(det.corners, -1, axis=0) - det.corners, axis=1)))
+        if cell_px / self._bits > self.config.photometric_max_cell_px:
+            return det
+        grid = self._white_grids.get(det.id)
+        if grid is None:
+            grid = white_grid(generate_marker(self.config.dictionary, det.id, self._bits) < 128)
+            self._white_grids[det.id] = grid
+        fit = refine_pose_photometric(gray, self.camera, grid, self.config.marker_size, det.rvec, det.tvec)
+        if fit is None or not fit.rms < fit.rms_start or fit.tvec[2] <= 0:
+            return det
+        R = cv2.Rodrigues(fit.rvec)[0]
+        if rotation_angle_deg(R, det.T_cam_marker[:3, :3]) > _PHOTOMETRIC_MAX_TURN_DEG or np.linalg.norm(
+            fit.tvec - det.tvec
+        ) > 0.02 * np.linalg.norm(det.tvec):
+            return det
+        best = self._pose_solution(fit.rvec, R, fit.tvec, det.corners)
+        return self._adopt_pose(det, best, det.alternatives, det.choice)
+
+    def _pose_solution(self, rvec, R, tvec, corners: np.ndarray) -> PoseSolution:
+        """A refined pose with its 4 x 4 transform and its RMS reprojection error on the 4 corners (px)."""
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R, tvec
+        proj = cv2.projectPoints(self._object_points, rvec, tvec, self.camera.K, self.camera.dist)[0]
+        err = float(np.sqrt(np.mean(np.sum((proj.reshape(4, 2) - corners) ** 2, axis=1))))
+        return PoseSolution(rvec, tvec, T, err)
+
+    def from_corners(self, marker_id: int, corners: np.ndarray, t: float | None = None) -> MarkerDetection:
+        """A detection (with pose when possible) from given corners (4 x 2, TL TR BR BL); updates the pose memory."""
+        corners = np.asarray(corners, dtype=np.float64).reshape(4, 2)
+        area, min_side, skew = quad_shape(corners)
+        det = MarkerDetection(int(marker_id), corners, t, area=area, min_side=min_side, skew_deg=skew)
+        return self._with_pose(det) if self.can_estimate_pose else det
+
+    # ------------------------------------------------------------------------------------------------ pose
+
+    def _solutions(self, corners: np.ndarray) -> list[PoseSolution]:
+        """Both IPPE solutions, lowest reprojection error first. IPPE_SQUARE returns NaN for an exactly
+        fronto-parallel square (then the two coincide): SQPNP's single solution stands in."""
+        cam = self.camera
+        img = np.ascontiguousarray(corners.reshape(4, 1, 2))
+        sols = []
+        for flags in (cv2.SOLVEPNP_IPPE_SQUARE, cv2.SOLVEPNP_SQPNP):
+            n, rvecs, tvecs, errs = cv2.solvePnPGeneric(
+                self._object_points, img, cam.K, cam.dist, flags=flags
+            )
+            errs = np.asarray(errs, dtype=np.float64).reshape(-1)
+            for i in range(int(n)):
+                rvec = np.asarray(rvecs[i], dtype=np.float64).reshape(3)
+                tvec = np.asarray(tvecs[i], dtype=np.float64).reshape(3)
+                if not (np.all(np.isfinite(rvec)) and np.all(np.isfinite(tvec)) and np.isfinite(errs[i])):
+                    continue
+                T = np.eye(4)
+                T[:3, :3] = cv2.Rodrigues(rvec)[0]
+                T[:3, 3] = tvec
+                sols.append(PoseSolution(rvec, tvec, T, float(errs[i])))
+            if sols:
+                break
+        return sorted(sols, key=lambda s: s.reprojection_error)
+
+    def _with_pose(self, det: MarkerDetection) -> MarkerDetection:
+        sols = self._solutions(det.corners)
+        if not sols:
+            return det
+        cfg = self.config
+        best = sols[0]  # lowest reprojection error
+        decisive = True
+        if len(sols) > 1:
+            e0, e1 = sols[0].reprojection_error, sols[1].reprojection_error
+            ratio = float(e0 / e1) if e1 > 0 else 1.0
+            decisive = ratio < cfg.decisive_ratio and e1 - e0 > cfg.decisive_gap_px
+        choice = "error"
+        if not decisive:
+            choice = "error-ambiguous"
+            prev = self._fresh_previous(det)
+            if prev is not None:
+                angles = [rotation_angle_deg(prev, s.T_cam_marker[:3, :3]) for s in sols]
+                k = int(np.argmin(angles))
+                if angles[k] <= cfg.track_max_angle_deg:
+                    best, choice = sols[k], ("error" if k == 0 else "previous")
+        others = tuple(s for s in sols if s is not best)
+        other_err = others[0].reprojection_error if others else 0.0
+        amb = float(best.reprojection_error / other_err) if other_err > 0 else (1.0 if others else 0.0)
+        return self._adopt_pose(det, best, others, choice, ambiguity_ratio=amb)
+
+    def _fresh_previous(self, det: MarkerDetection) -> np.ndarray | None:
+        """R_cam_marker of this id's previous pose when it is recent enough (``track_max_age``) to decide."""
+        prev = self._previous.get(det.id)
+        if prev is None:
+            return None
+        if det.t is None or prev[0] is None or abs(det.t - prev[0]) <= self.config.track_max_age:
+            return prev[1]
+        return None
+
+    def _adopt_pose(self, det: MarkerDetection, best: PoseSolution, others: tuple, choice: str, **extra):
+        """``det`` with the pose ``best`` (remembered for this id's next ambiguity decision)."""
+        self._previous[det.id] = (det.t, best.T_cam_marker[:3, :3].copy())
+        return dataclasses.replace(
+            det,
+            rvec=best.rvec,
+            tvec=best.tvec,
+            T_cam_marker=best.T_cam_marker,
+            reprojection_error=best.reprojection_error,
+            alternatives=others,
+            choice=choice,
+            **extra,
+        )

@@ -1,0 +1,189 @@
+"""Pose refinement on the marker's own bit pattern: sub-pixel points on every black/white cell boundary.
+
+Four corners of a 20-60 px square pin the tilt of a square-on marker only to several degrees; the ~25x more edge points
+of the cell boundaries (quiet zone included) pin it to about one.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import cv2
+import numpy as np
+
+from perception.aruco.dictionaries import generate_marker, marker_bits
+from perception.aruco.geometry import square_object_points
+from perception.camera import CameraModel
+
+
+def pattern_edges(dictionary: str, marker_id: int, marker_size: float) -> np.ndarray:
+    """The straight black/white boundaries of a marker's cell grid, quiet zone (white) included, one cell long each:
+    N x 2 x 3 marker-frame end points (metres, z = 0), oriented so that black is on the left of a -> b seen with
+    x right and y up (i.e. the right-hand normal of a -> b points into the white cell)."""
+    bits = marker_bits(dictionary) + 2
+    black = np.zeros((bits + 2, bits + 2), bool)  # with a one-cell white ring (the quiet zone)
+    black[1:-1, 1:-1] = generate_marker(dictionary, marker_id, bits) < 128  # one pixel per cell
+    cell = marker_size / bits
+    h = marker_size / 2.0
+
+    def xy(row: int, col: int) -> list[float]:  # grid vertex (row, col) of the marker's own grid, 0..bits
+        return [-h + col * cell, h - row * cell, 0.0]
+
+    segs = []
+    for r in range(bits + 1):  # horizontal line between grid rows r-1 and r (extended indices r, r+1)
+        for c in range(bits):
+            up, down = black[r, c + 1], black[r + 1, c + 1]
+            if up != down:  # a -> b along +x; black above (left of +x with y up) or swap
+                a, b = xy(r, c), xy(r, c + 1)
+                segs.append((a, b) if up else (b, a))
+    for c in range(bits + 1):  # vertical line between grid columns c-1 and c
+        for r in range(bits):
+            left, right = black[r + 1, c], black[r + 1, c + 1]
+            if left != right:  # a -> b along -y (downwards); its left (x right, y up) is +x
+                a, b = xy(r, c), xy(r + 1, c)
+                segs.append((a, b) if right else (b, a))
+    return np.array(segs, dtype=np.float64).reshape(-1, 2, 3)
+
+
+def edge_continuations(edges: np.ndarray) -> np.ndarray:
+    """N x 2 bools: whether segment i of :func:`pattern_edges` continues straight, with the same black side, past its
+    start a (column 0) and its end b (column 1)."""
+    key = np.round(edges[:, :, :2] * 1e6).astype(np.int64)
+    d = key[:, 1] - key[:, 0]
+    starts = {(tuple(k[0]), tuple(dd)) for k, dd in zip(key, d)}
+    ends = {(tuple(k[1]), tuple(dd)) for k, dd in zip(key, d)}
+    return np.array(
+        [[(tuple(k[0]), tuple(dd)) in ends, (tuple(k[1]), tuple(dd)) in starts] for k, dd in zip(key, d)]
+    )
+
+
+def pattern_edge_points(
+    gray: np.ndarray,
+    corners: np.ndarray,
+    edges: np.ndarray,
+    bits: int,
+    marker_size: float,
+    min_cell_px: float = 2.5,
+    max_per_cell: int = 6,
+    project: Callable[[np.ndarray], np.ndarray] | None = None,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Sub-pixel points (N x 2 px) on the cell boundaries ``edges`` (:func:`pattern_edges`) and the index of the
+    boundary of each, found along the boundaries' normals as ``project`` (marker-plane N x 2 metres -> N x 2 px, e.g.
+    a pose through a distorting camera) predicts them, or, without it, the corners' homography; None when the cells
+    along the shortest side are narrower than ``min_cell_px`` or fewer than 12 points are found."""
+    c = np.asarray(corners, dtype=np.float64).reshape(4, 2)
+    sides = np.linalg.norm(np.roll(c, -1, axis=0) - c, axis=1)
+    cell_px = float(np.mean(sides)) / bits
+    if float(sides.min()) / bits < min_cell_px:  # cells too narrow along the shortest side
+        return None
+    g = gray if gray.dtype == np.float32 else gray.astype(np.float32)
+    obj4 = square_object_points(marker_size)
+    Hm = cv2.getPerspectiveTransform(obj4[:, :2].astype(np.float32), c.astype(np.float32)).astype(np.float64)
+
+    def homography(XY: np.ndarray) -> np.ndarray:
+        q = np.column_stack([XY, np.ones(len(XY))]) @ Hm.T
+        return q[:, :2] / q[:, 2:3]
+
+    img_of = project if project is not None else homography
+    # profiles reach the centres of the two cells the boundary separates, where the intensity has settled: a step
+    # edge integrated over pixels and interpolated bilinearly is not flat until up to 1.5 px from the edge
+    reach = float(np.clip(0.5 * cell_px, 0.75, 3.0))
+    # sample along each segment, stopping short of an end where the edge turns (blur bends the profile there);
+    # where the same edge continues in the next cell, sample up to the end
+    m = int(np.clip(0.8 * cell_px, 2, max_per_cell))
+    margin = float(np.clip(1.5 / cell_px, 0.25, 0.45))
+    cont = edge_continuations(edges)
+    lo_f = np.where(cont[:, 0], 0.0, margin)
+    hi_f = np.where(cont[:, 1], 1.0, 1.0 - margin)
+    fr = lo_f[:, None] + (hi_f - lo_f)[:, None] * ((np.arange(m) + 0.5) / m)[None, :]  # S x m
+    nst = int(np.ceil(2 * reach / 0.25))
+    offs = np.linspace(-reach, reach, nst + 1)
+    step = float(offs[1] - offs[0])
+    S = len(edges)
+    a_xy, b_xy = edges[:, 0, :2], edges[:, 1, :2]
+    P = (a_xy[:, None, :] + fr[:, :, None] * (b_xy - a_xy)[:, None, :]).reshape(-1, 2)  # S*m marker points
+    t_xy = np.repeat((b_xy - a_xy) / np.linalg.norm(b_xy - a_xy, axis=1, keepdims=True), m, axis=0)
+    eps = 1e-4 * marker_size
+    img3 = img_of(np.concatenate([P, P - eps * t_xy, P + eps * t_xy])).reshape(3, -1, 2)
+    d = img3[2] - img3[1]  # the boundary's image direction at each sample (curved under distortion)
+    d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+    nn = np.column_stack(
+        [-d[:, 1], d[:, 0]]
+    )  # image left of a -> b (y down): the white side (marker y up flips)
+    base = img3[0].reshape(S, m, 2)
+    prof_pts = base[:, :, None, :] + offs[None, None, :, None] * nn.reshape(S, m, 1, 2)  # S x m x O x 2
+    flat = prof_pts.reshape(S * m, len(offs), 2).astype(np.float32)
+    prof = cv2.remap(g, flat[..., 0], flat[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    lo, hi = prof[:, 0], prof[:, -1]
+    mid = 0.5 * (lo + hi)
+    above = prof >= mid[:, None]
+    j = np.clip(np.argmax(above, axis=1), 1, len(offs) - 1)
+    rows = np.arange(len(prof))
+    ok = (hi - lo > 10.0) & above[rows, j] & ~above[rows, j - 1] & (above.sum(axis=1) == len(offs) - j)
+    # the edge where a step of the same area would be (first moment): unlike the half-way crossing of the
+    # interpolated profile, it does not depend on the edge's sub-pixel phase
+    u = np.clip((prof - lo[:, None]) / np.maximum(hi - lo, 1e-6)[:, None], 0.0, 1.0)
+    area = step * (u[:, 1:-1].sum(axis=1) + 0.5 * (u[:, 0] + u[:, -1]))
+    s_off = offs[-1] - area
+    found = base.reshape(-1, 2) + s_off[:, None] * nn
+    seg = np.repeat(np.arange(S), m)
+    if int(ok.sum()) < 12:
+        return None
+    return found[ok], seg[ok]
+
+
+def refine_pose_by_pattern(
+    points: np.ndarray,
+    seg: np.ndarray,
+    edges: np.ndarray,
+    camera: CameraModel,
+    rvec: np.ndarray,
+    tvec: np.ndarray,
+    iterations: int = 6,
+) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """Pose (rvec, tvec) refined from ``rvec``/``tvec`` by robust Gauss-Newton on the distances of the edge points
+    (:func:`pattern_edge_points`) to their projected boundaries, with one more unknown: the apparent growth of
+    the black cells (px). Returns (rvec, tvec, RMS point-to-line residual px) or None."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    f = float(camera.K[0, 0])
+    und = cv2.undistortPoints(pts.reshape(-1, 1, 2), camera.K, camera.dist).reshape(-1, 2)
+    seg = np.asarray(seg, dtype=np.intp)
+    ends = edges[:, :, :3].reshape(-1, 3)  # the boundaries' end points, projected once per evaluation
+
+    def residuals(X: np.ndarray) -> np.ndarray:
+        """Residuals (k x N px) for k parameter vectors at once (the finite-difference Jacobian in one pass)."""
+        R = np.stack([cv2.Rodrigues(x[:3])[0] for x in X])
+        P = np.einsum("kij,nj->kni", R, ends) + X[:, None, 3:6]
+        ab = (P[..., :2] / P[..., 2:3]).reshape(len(X), -1, 2, 2)
+        dd = ab[:, :, 1] - ab[:, :, 0]
+        nrm = (
+            np.stack([-dd[..., 1], dd[..., 0]], axis=-1)
+            / np.maximum(np.hypot(dd[..., 0], dd[..., 1]), 1e-12)[..., None]
+        )
+        off = np.sum(nrm * ab[:, :, 0], axis=-1)  # line: nrm . p = off
+        return f * (np.sum(und[None] * nrm[:, seg], axis=-1) - off[:, seg]) - X[:, 6:7]
+
+    # x: rvec, tvec, and the apparent growth of the black cells (px, towards white: blur, gamma, texture filtering)
+    x = np.concatenate([np.asarray(rvec, float).reshape(3), np.asarray(tvec, float).reshape(3), [0.0]])
+    w = np.ones(len(pts))
+    for it in range(iterations):
+        h = np.full(7, 1e-6)
+        h[3:6] *= max(abs(x[5]), 1e-3)
+        rr = residuals(np.vstack([x, x + np.diag(h)]))
+        r = rr[0]
+        J = ((rr[1:] - r) / h[:, None]).T
+        if it >= 1:  # Huber weights after the first step
+            scale = max(1.4826 * float(np.median(np.abs(r))), 0.05)
+            w = np.minimum(1.0, 2.5 * scale / np.maximum(np.abs(r), 1e-12))
+        Jw = J * w[:, None]
+        try:
+            step_x = np.linalg.solve(Jw.T @ J + 1e-9 * np.eye(7), -(Jw.T @ r))
+        except np.linalg.LinAlgError:
+            return None
+        x = x + step_x
+        if np.abs(step_x[:3]).max() < 1e-6:
+            break
+    r = residuals(x[None])[0]
+    if not np.all(np.isfinite(x)):
+        return None
+    return x[:3].copy(), x[3:6].copy(), float(np.sqrt(np.mean(r**2)))
