@@ -21,6 +21,8 @@ apply_overrides = configs.apply_overrides
 load_config_file = configs.load_config_file
 parse_set = configs.parse_set
 
+MIN_BIN_DURATION = 1e-6  # s: the timestamp resolution of event cameras
+
 
 @dataclass(frozen=True)
 class BinningConfig:
@@ -34,8 +36,13 @@ class BinningConfig:
             raise ConfigError(f"binning.mode must be 'count' or 'duration', got {self.mode!r}")
         if self.events_per_bin < 1:
             raise ConfigError(f"binning.events_per_bin must be >= 1, got {self.events_per_bin}")
-        if not self.duration > 0:
-            raise ConfigError(f"binning.duration must be > 0 s, got {self.duration}")
+        # event cameras stamp events in microseconds: a shorter bin holds at most one timestamp, and a run of them
+        # costs a frame each (1e-12 s over a 0.1 s recording is 1e11 bins)
+        if not self.duration >= MIN_BIN_DURATION:
+            raise ConfigError(
+                f"binning.duration must be >= {MIN_BIN_DURATION:g} s (the 1 us timestamp resolution of event "
+                f"cameras), got {self.duration}"
+            )
         if self.timestamp not in ("mid", "end"):
             raise ConfigError(f"binning.timestamp must be 'mid' or 'end', got {self.timestamp!r}")
 

@@ -10,14 +10,16 @@ A dataset folder holds::
 
 ``events.txt`` is parsed once by a compiled parser (chunk by chunk, so the text never sits in memory whole) and cached
 as ``events.txt.cache.npy`` beside it (or in ``$XDG_CACHE_HOME/eventbot`` when the folder is read-only); later loads read the cache
-while it is newer than the text.
+while its key (size and SHA-256 of the text) matches. A corrupt cache is named in a warning, discarded and rebuilt.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -25,14 +27,15 @@ import cv2
 import numba
 import numpy as np
 
+from eventbot.errors import quote
 from tracker.errors import TrackerError
 from tracker.events import EVENT_DTYPE, EventFormatError, validate_events
 
 CHUNK_BYTES = 8 << 20
-_CACHE_VERSION = 1
+_CACHE_VERSION = 2
 
 # parser status codes
-_OK, _COLUMNS, _NUMBER, _NEGATIVE_T, _POLARITY, _BACKWARDS, _RANGE = 0, 1, 2, 3, 4, 5, 6
+_OK, _COLUMNS, _NUMBER, _NEGATIVE_T, _POLARITY, _BACKWARDS, _RANGE, _NONFINITE = 0, 1, 2, 3, 4, 5, 6, 7
 _MESSAGES = {
     _COLUMNS: "expected 4 columns 't x y p'",
     _NUMBER: "a field is not a number",
@@ -40,6 +43,7 @@ _MESSAGES = {
     _POLARITY: "the polarity is not 0 or 1",
     _BACKWARDS: "the timestamp goes backwards (events must be sorted by t)",
     _RANGE: "x or y is negative, not an integer, or beyond 65535",
+    _NONFINITE: "the timestamp is not a finite number (it overflows a float64, or is inf or NaN)",
 }
 
 
@@ -81,16 +85,31 @@ class Frame:
 
 
 @dataclass
+class MemoryFrame:
+    """An intensity frame decoded from a recording (AEDAT 4, a ROS bag): held in memory."""
+
+    t: float
+    image: np.ndarray
+    path: str = "frame in memory"
+
+    def load(self) -> np.ndarray:
+        return self.image
+
+
+@dataclass
 class Dataset:
     """An event dataset in memory: events are loaded, frames are read when asked for."""
 
     root: Path
     events: np.ndarray
-    frames: list[Frame]
+    frames: list[Frame] | list[MemoryFrame]
     calib: Calibration | None
     sensor_size: tuple[int, int]  # (width, height)
     groundtruth: np.ndarray | None = None  # N x 8: t px py pz qx qy qz qw
     repairs: dict[str, int] = field(default_factory=dict)
+    imu: np.ndarray | None = None  # N x 7: t ax ay az gx gy gz (imu.txt, or the recording's IMU)
+    t0_us: int = 0  # sensor time [us] of t = 0 (t0_us.txt, or the recording's)
+    format: str = "rpg"
 
     @property
     def frame_times(self) -> np.ndarray:
@@ -209,6 +228,8 @@ def _parse_events_chunk(
         if nf != 4:
             return k, line, _COLUMNS, line, i, t_prev, unsorted
         t = v0
+        if not np.isfinite(t):
+            return k, line, _NONFINITE, line, i, t_prev, unsorted
         if t < 0:
             return k, line, _NEGATIVE_T, line, i, t_prev, unsorted
         if t < t_prev:
@@ -326,6 +347,86 @@ def _cache_dir_for(txt: Path) -> Path:
     return base / digest
 
 
+class CacheWarning(UserWarning):
+    """A cache file was unreadable (empty, truncated, not ours): it is named, discarded and rebuilt."""
+
+
+def content_hash(path: str | os.PathLike) -> str:
+    """SHA-256 of the whole file: the part of a cache key that sees an edit which kept size and mtime (``cp -p``).
+
+    The whole file is hashed, not sampled blocks: a sample misses an edit between the blocks. Measured on the real
+    6.3 MB Prophesee events.txt of ../shared/data/events_real: SHA-256 (hardware-accelerated) 1,300 MB/s, BLAKE2b
+    380 MB/s, the text parser 74 MB/s; a cached load (hash + np.load) took 13 ms against 85 ms to parse."""
+    with open(path, "rb") as f:
+        return hashlib.file_digest(f, "sha256").hexdigest()
+
+
+def cache_key(path: Path, **extra) -> dict:
+    st = path.stat()
+    return {"version": _CACHE_VERSION, "size": st.st_size, "sha256": content_hash(path), **extra}
+
+
+def _cache_paths(src: Path) -> tuple[Path, Path]:
+    cdir = _cache_dir_for(src)
+    return cdir / f"{src.name}.cache.npy", cdir / f"{src.name}.cache.json"
+
+
+def _discard(files: tuple[Path, ...], why: str) -> None:
+    warnings.warn(
+        f"{files[0]}: unreadable cache ({why}); discarded, rebuilding it", CacheWarning, stacklevel=3
+    )
+    for f in files:
+        try:
+            f.unlink()
+        except OSError:
+            pass
+
+
+def read_cache(src: Path, key: dict) -> tuple[np.ndarray, dict] | None:
+    """The cached events of ``src`` when the cache matches ``key``; None when there is none or it is stale. A
+    corrupt cache is discarded with a :class:`CacheWarning` naming it."""
+    npy, meta = _cache_paths(src)
+    if not (npy.is_file() and meta.is_file()):
+        return None
+    try:
+        info = json.loads(meta.read_text())
+        if not isinstance(info, dict):
+            raise ValueError("not a table")
+    except (OSError, ValueError) as exc:
+        _discard((meta, npy), f"its index {meta.name} does not parse: {exc}")
+        return None
+    if info.get("key") != key:
+        return None  # stale: rebuilt by the caller
+    try:
+        ev = np.load(npy, allow_pickle=False, mmap_mode=None)
+    except (OSError, ValueError, EOFError) as exc:
+        _discard((npy, meta), f"{type(exc).__name__}: {str(exc)[:120]}")
+        return None
+    if not isinstance(ev, np.ndarray) or ev.dtype != EVENT_DTYPE or ev.ndim != 1 or ev.size != info.get("n"):
+        got = (
+            f"dtype {getattr(ev, 'dtype', '?')}, {getattr(ev, 'size', '?')} events, expected {info.get('n')}"
+        )
+        _discard((npy, meta), got)
+        return None
+    return ev, info
+
+
+def write_cache(src: Path, key: dict, events: np.ndarray, **info) -> None:
+    """Write the events cache of ``src`` (atomically: a half-written cache is never read as whole)."""
+    npy, meta = _cache_paths(src)
+    try:
+        npy.parent.mkdir(parents=True, exist_ok=True)
+        meta.unlink(missing_ok=True)
+        tmp = npy.with_suffix(".tmp.npy")
+        np.save(tmp, events)
+        os.replace(tmp, npy)
+        tmp_meta = meta.with_suffix(".tmp.json")
+        tmp_meta.write_text(json.dumps({"key": key, "n": int(events.size), "source": str(src), **info}))
+        os.replace(tmp_meta, meta)
+    except OSError:
+        pass  # a cache we cannot write only costs time
+
+
 def load_events(
     path: str | os.PathLike,
     sensor_size: tuple[int, int] | None = None,
@@ -335,42 +436,28 @@ def load_events(
 ) -> tuple[np.ndarray, int]:
     """Load events from ``events.txt`` (or a ``.npy`` of :data:`EVENT_DTYPE`), using and refreshing the binary cache.
 
+    The cache key is the file's size and SHA-256 (so an edit that keeps size and mtime is seen); a corrupt cache is
+    named in a :class:`CacheWarning`, discarded and rebuilt; ``cache=False`` neither reads nor writes it.
     Returns (events, out-of-order events repaired)."""
     path = Path(path)
     if path.suffix == ".npy":
-        ev = np.load(path, allow_pickle=False)
-        validate_events(ev, sensor_size, where=str(path))
-        return ev, 0
+        from tracker.formats.numpy_io import read_npy_events
+
+        return read_npy_events(path, sensor_size), 0
     if not path.is_file():
         raise DatasetError(f"{path}: events file not found")
-    cdir = _cache_dir_for(path)
-    npy, meta = cdir / f"{path.name}.cache.npy", cdir / f"{path.name}.cache.json"
-    st = path.stat()
-    key = {"version": _CACHE_VERSION, "size": st.st_size, "mtime_ns": st.st_mtime_ns, "sorted": sort}
-    if cache and npy.is_file() and meta.is_file():
-        try:
-            info = json.loads(meta.read_text())
-        except (OSError, ValueError):
-            info = {}
-        if info.get("key") == key:
-            ev = np.load(npy, allow_pickle=False)
-            if ev.dtype == EVENT_DTYPE:
-                if sensor_size is not None:
-                    validate_events(ev[:0], sensor_size)
-                    w, h = sensor_size
-                    if ev.size and (ev["x"].max() >= w or ev["y"].max() >= h):
-                        validate_events(ev, sensor_size, where=str(path))
-                return ev, int(info.get("repaired", 0))
+    key = cache_key(path, sorted=sort) if cache else None
+    hit = read_cache(path, key) if cache else None
+    if hit is not None:
+        ev, info = hit
+        if sensor_size is not None and ev.size:
+            w, h = sensor_size
+            if ev["x"].max() >= w or ev["y"].max() >= h:
+                validate_events(ev, sensor_size, where=str(path))
+        return ev, int(info.get("repaired", 0))
     ev, repaired = parse_events_txt(path, sensor_size, sort=sort)
     if cache:
-        try:
-            cdir.mkdir(parents=True, exist_ok=True)
-            tmp = npy.with_suffix(".tmp.npy")
-            np.save(tmp, ev)
-            os.replace(tmp, npy)
-            meta.write_text(json.dumps({"key": key, "repaired": repaired, "source": str(path)}))
-        except OSError:
-            pass  # a cache we cannot write only costs time
+        write_cache(path, key, ev, repaired=repaired)
     return ev, repaired
 
 
@@ -390,9 +477,13 @@ def _numeric_rows(path: Path, ncols: tuple[int, ...], what: str) -> list[list[fl
                     f"{path}: line {lineno}: expected {' or '.join(map(str, ncols))} columns ({what}), got {len(parts)}"
                 )
             try:
-                rows.append([float(v) for v in parts])
+                vals = [float(v) for v in parts]
             except ValueError:
                 raise DatasetError(f"{path}: line {lineno}: a field is not a number ({what})") from None
+            bad = [parts[i] for i, v in enumerate(vals) if not math.isfinite(v)]
+            if bad:
+                raise DatasetError(f"{path}: line {lineno}: {quote(bad[0])} is not a finite number ({what})")
+            rows.append(vals)
     return rows
 
 
@@ -437,6 +528,10 @@ def read_images_txt(path: str | os.PathLike, *, check_files: bool = True) -> lis
                 raise DatasetError(
                     f"{path}: line {lineno}: the timestamp {parts[0]!r} is not a number"
                 ) from None
+            if not math.isfinite(t):
+                raise DatasetError(
+                    f"{path}: line {lineno}: the timestamp {quote(parts[0])} is not a finite number"
+                )
             if t < 0:
                 raise DatasetError(f"{path}: line {lineno}: the timestamp {t} is negative")
             if frames and t < frames[-1].t:
@@ -475,6 +570,32 @@ def write_groundtruth(path: str | os.PathLike, poses: np.ndarray) -> None:
     np.savetxt(path, poses, fmt="%.9f")
 
 
+def read_imu(path: str | os.PathLike) -> np.ndarray:
+    """Read ``imu.txt`` rows ``t ax ay az gx gy gz`` into an N x 7 array."""
+    rows = _numeric_rows(Path(path), (7,), "t ax ay az gx gy gz")
+    return np.asarray(rows, dtype=np.float64).reshape(-1, 7)
+
+
+def _read_t0(path: Path) -> int:
+    try:
+        return int(path.read_text().split()[0]) if path.is_file() else 0
+    except (ValueError, IndexError):
+        raise DatasetError(f"{path}: expected one integer (microseconds)") from None
+
+
+def _dataset_from_recording(path: Path, fmt: str | None, sensor_size, sort: bool, cache: bool) -> Dataset:
+    from tracker.formats import read_recording
+
+    rec = read_recording(path, fmt, sensor_size=sensor_size, sort=sort, cache=cache)
+    size = rec.sensor_size
+    if size is None:
+        size = (int(rec.events["x"].max()) + 1, int(rec.events["y"].max()) + 1) if rec.events.size else (0, 0)
+    frames = [MemoryFrame(t, img, f"{path} frame {i} (t={t:.6f} s)") for i, (t, img) in enumerate(rec.frames)]
+    calib = read_calib(path.parent / "calib.txt") if (path.parent / "calib.txt").is_file() else None
+    repairs = {"events_sorted": rec.repaired} if rec.repaired else {}
+    return Dataset(path, rec.events, frames, calib, size, None, repairs, rec.imu, rec.t0_us, rec.format)
+
+
 def read_dataset(
     root: str | os.PathLike,
     *,
@@ -482,11 +603,22 @@ def read_dataset(
     sort_events: bool = False,
     require_calib: bool = True,
     cache: bool = True,
+    format: str | None = None,
 ) -> Dataset:
-    """Read an RPG-layout dataset folder. The sensor size is taken from the first frame unless given."""
+    """Read an RPG-layout dataset folder, or a recording file of another format (:mod:`tracker.formats`; chosen by
+    extension or ``format``). The sensor size is taken from the first frame unless given."""
     root = Path(root)
+    if (format not in (None, "rpg")) or (root.is_file() and root.suffix != ".txt"):
+        return _dataset_from_recording(root, format, sensor_size, sort_events, cache)
+    if root.is_file():
+        root = root.parent
     if not root.is_dir():
         raise DatasetError(f"{root}: dataset folder not found")
+    if not (root / "events.txt").is_file():
+        from tracker.formats import detect_format
+
+        if detect_format(root) == "rosbag":
+            return _dataset_from_recording(root, "rosbag", sensor_size, sort_events, cache)
     frames = read_images_txt(root / "images.txt") if (root / "images.txt").is_file() else []
     if sensor_size is None and frames:
         h, w = frames[0].load().shape[:2]
@@ -502,8 +634,9 @@ def read_dataset(
     if sensor_size is None:
         sensor_size = (int(events["x"].max()) + 1, int(events["y"].max()) + 1)
     gt = read_groundtruth(root / "groundtruth.txt") if (root / "groundtruth.txt").is_file() else None
+    imu = read_imu(root / "imu.txt") if (root / "imu.txt").is_file() else None
     repairs = {"events_sorted": repaired} if repaired else {}
-    return Dataset(root, events, frames, calib, sensor_size, gt, repairs)
+    return Dataset(root, events, frames, calib, sensor_size, gt, repairs, imu, _read_t0(root / "t0_us.txt"))
 
 
 def write_dataset(
@@ -531,12 +664,14 @@ __all__ = [
     "DatasetError",
     "EventFormatError",
     "Frame",
+    "MemoryFrame",
     "load_events",
     "parse_events_txt",
     "read_calib",
     "read_dataset",
     "read_groundtruth",
     "read_images_txt",
+    "read_imu",
     "write_calib",
     "write_dataset",
     "write_events_txt",
