@@ -5,11 +5,13 @@ from __future__ import annotations
 import argparse
 import sys
 
+from eventbot.cli import add_version, run
 from sim.sensors import parse_size  # numpy only
 
 
 def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="eventbot-sim", description=__doc__)
+    add_version(p)
     p.add_argument(
         "--world", default="default", help="default | random (seeded by --seed) | a world YAML file"
     )
@@ -42,6 +44,10 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 def main(argv=None) -> int:
     a = parse_args(argv)
+    return run("eventbot-sim", lambda: _simulate(a))
+
+
+def _simulate(a: argparse.Namespace) -> int:
     import dataclasses
     from pathlib import Path
 
@@ -49,13 +55,9 @@ def main(argv=None) -> int:
 
     from sim.scripted import run_scripted
     from sim.sensors import camera_config
-    from sim.world import World, WorldFileError, load_world_spec, random_world_spec
+    from sim.world import World, load_world_spec, random_world_spec
 
-    try:
-        spec = random_world_spec(a.seed) if a.world == "random" else load_world_spec(a.world)
-    except WorldFileError as e:
-        print(f"eventbot-sim: {e}", file=sys.stderr)
-        return 2
+    spec = random_world_spec(a.seed) if a.world == "random" else load_world_spec(a.world)
     cam = camera_config(a.camera_profile, a.camera_size, a.camera_rate)
     cam = dataclasses.replace(cam, renderer=a.renderer)
     bar = tqdm(total=round(a.duration, 1), unit="sim s", disable=a.quiet, file=sys.stderr)

@@ -8,27 +8,30 @@ import sys
 from dataclasses import fields, is_dataclass
 from pathlib import Path
 
+from eventbot.cli import add_version, run
+
 
 def _add_config_flags(p: argparse.ArgumentParser) -> None:
-    """One flag per config value (``--binning.events-per-bin 2000``), built from the dataclasses."""
-    from tracker.config import TrackerConfig
+    """One flag per config value (``--binning.events-per-bin 2000``), built from the dataclasses; the help shows the
+    value the ``default`` preset resolves to."""
+    from tracker.config import preset
 
-    def walk(cls, prefix):
-        for f in fields(cls):
-            default = f.default_factory() if callable(f.default_factory) else f.default  # type: ignore[misc]
-            if is_dataclass(default):
-                walk(type(default), f"{prefix}{f.name}.")
+    def walk(cfg, prefix):
+        for f in fields(cfg):
+            value = getattr(cfg, f.name)
+            if is_dataclass(value):
+                walk(value, f"{prefix}{f.name}.")
             else:
                 key = f"{prefix}{f.name}"
                 p.add_argument(
                     "--" + key.replace("_", "-"),
                     dest="cfg:" + key,
-                    metavar=type(default).__name__.upper(),
+                    metavar=type(value).__name__.upper(),
                     default=None,
-                    help=f"(preset value: {default})",
+                    help=f"(default preset: {value})",
                 )
 
-    walk(TrackerConfig, "")
+    walk(preset("default"), "")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -37,9 +40,15 @@ def build_parser() -> argparse.ArgumentParser:
         description="Event-based feature tracking with ICP on a dataset in the RPG Event Camera Dataset layout "
         "(events.txt, images.txt, calib.txt). `eventbot-track eval TRACKS --gt GT --out FILE.json` scores tracks.",
     )
+    add_version(p)
     p.add_argument("dataset", type=Path, help="dataset folder (events.txt, images.txt + images/, calib.txt)")
     p.add_argument(
         "--out", type=Path, required=True, help="output folder (tracks.txt, summary.json, config.json)"
+    )
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace an existing --out folder that no eventbot command wrote (the new run is swapped in whole)",
     )
     p.add_argument(
         "--preset",
@@ -72,35 +81,28 @@ def main(argv: list[str] | None = None) -> int:
 
         return eval_main(argv[1:])
     args = build_parser().parse_args(argv)
+    return run("eventbot-track", lambda: _track(args))
 
-    from tracker.config import ConfigError, build_config, parse_set
-    from tracker.io import DatasetError
+
+def _track(args: argparse.Namespace) -> int:
+    from tracker.config import build_config, parse_set
     from tracker.run import run_tracking
 
     overrides = {k[4:]: v for k, v in vars(args).items() if k.startswith("cfg:") and v is not None}
-    try:
-        overrides.update(parse_set(args.set))
-        cfg = build_config(args.preset, args.config, overrides)
-        summary = run_tracking(
-            args.dataset,
-            args.out,
-            cfg,
-            plots=args.plots,
-            sort_events=args.sort_events,
-            t_range=(args.t_start, args.t_end),
-            cache=not args.no_cache,
-            progress=not args.quiet,
-            preset_name=args.preset or "",
-        )
-    except (ConfigError, DatasetError, ValueError) as exc:
-        print(f"eventbot-track: error: {exc}", file=sys.stderr)
-        return 2
-    except OSError as exc:
-        print(f"eventbot-track: error: {exc.filename or args.out}: {exc.strerror or exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("eventbot-track: interrupted", file=sys.stderr)
-        return 130
+    overrides.update(parse_set(args.set))
+    cfg = build_config(args.preset, args.config, overrides)
+    summary = run_tracking(
+        args.dataset,
+        args.out,
+        cfg,
+        plots=args.plots,
+        sort_events=args.sort_events,
+        t_range=(args.t_start, args.t_end),
+        cache=not args.no_cache,
+        progress=not args.quiet,
+        preset_name=args.preset or "",
+        overwrite=args.overwrite,
+    )
     print(
         json.dumps({k: summary[k] for k in ("tracks", "features", "reinitialisations", "events_per_second")})
     )

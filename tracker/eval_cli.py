@@ -8,12 +8,14 @@ JSON (te_5, age_5, inliers, expected_age, age_mu, per-threshold curves, per-trac
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
+
+from eventbot.cli import add_version, run
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="eventbot-track eval", description=__doc__.splitlines()[0])
+    add_version(p)
     p.add_argument("tracks", help="estimated tracks file (id t x y)")
     p.add_argument("--gt", required=True, help="ground-truth tracks file, or a folder with gt_tracks.txt")
     p.add_argument("--out", required=True, help="metrics JSON to write")
@@ -40,48 +42,51 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.radius <= 0:
         parser.error(f"--radius must be positive, got {args.radius}")
-    from tracker.io import DatasetError
+    return run("eventbot-track eval", lambda: _evaluate(args))
+
+
+def _gt_path_and_size(gt: str, sensor_size: tuple[int, int] | None, border: float):
+    """The gt tracks file (GT, or GT/gt_tracks.txt for a dataset folder) and the sensor size (from the dataset's first
+    frame when --border needs it and --sensor-size is not given)."""
+    gt_path = Path(gt)
+    if gt_path.is_dir():
+        if sensor_size is None and border > 0 and (gt_path / "images.txt").is_file():
+            from tracker.io import read_images_txt
+
+            frames = read_images_txt(gt_path / "images.txt")
+            if frames:
+                h, w = frames[0].load().shape[:2]
+                sensor_size = (w, h)
+        gt_path = gt_path / "gt_tracks.txt"
+    return gt_path, sensor_size
+
+
+def _evaluate(args: argparse.Namespace) -> int:
     from tracker.metrics import MetricsError, evaluate_tracks, plot_age_vs_threshold, plot_errors
     from tracker.tracks import read_tracks
 
-    gt_path = Path(args.gt)
     sensor_size = tuple(args.sensor_size) if args.sensor_size else None
-    try:
-        if gt_path.is_dir():
-            if sensor_size is None and args.border > 0 and (gt_path / "images.txt").is_file():
-                from tracker.io import read_images_txt
-
-                frames = read_images_txt(gt_path / "images.txt")
-                if frames:
-                    h, w = frames[0].load().shape[:2]
-                    sensor_size = (w, h)
-            gt_path = gt_path / "gt_tracks.txt"
-        if args.border > 0 and sensor_size is None:
-            raise MetricsError(
-                "--border needs --sensor-size W H, or --gt given as a dataset folder with images.txt"
-            )
-        result = evaluate_tracks(
-            read_tracks(args.tracks, allow_empty=True),
-            read_tracks(gt_path),
-            radius=args.radius,
-            mode=args.mode,
-            border=args.border,
-            sensor_size=sensor_size,
+    gt_path, sensor_size = _gt_path_and_size(args.gt, sensor_size, args.border)
+    if args.border > 0 and sensor_size is None:
+        raise MetricsError(
+            "--border needs --sensor-size W H, or --gt given as a dataset folder with images.txt"
         )
-        out = Path(args.out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        result.to_json(out)
-        if args.plots:
-            d = Path(args.plots)
-            d.mkdir(parents=True, exist_ok=True)
-            plot_errors(result, d / "errors.png")
-            plot_age_vs_threshold(result, d / "age_vs_threshold.png")
-    except (DatasetError, MetricsError) as exc:
-        print(f"eventbot-track eval: error: {exc}", file=sys.stderr)
-        return 2
-    except OSError as exc:
-        print(f"eventbot-track eval: error: cannot write {exc.filename}: {exc.strerror}", file=sys.stderr)
-        return 2
+    result = evaluate_tracks(
+        read_tracks(args.tracks, allow_empty=True),
+        read_tracks(gt_path),
+        radius=args.radius,
+        mode=args.mode,
+        border=args.border,
+        sensor_size=sensor_size,
+    )
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    result.to_json(out)
+    if args.plots:
+        d = Path(args.plots)
+        d.mkdir(parents=True, exist_ok=True)
+        plot_errors(result, d / "errors.png")
+        plot_age_vs_threshold(result, d / "age_vs_threshold.png")
     s = result.summary()
     print(
         f"{s['n_matched']} of {s['n_estimated']} tracks matched ({s['n_gt']} gt): te_5 {s.get('te_5', float('nan')):.3f} px, "
