@@ -18,7 +18,12 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--dict", default="DICT_ARUCO_ORIGINAL", help="dictionary name, e.g. DICT_4X4_50")
     d.add_argument("--marker-size", type=float, default=None, help="side of the black square, metres")
     d.add_argument("--calib", default=None, help="OpenCV YAML/XML, ROS camera_info YAML or RPG calib.txt")
-    d.add_argument("--out", required=True, help="output folder")
+    d.add_argument("--out", required=True, help="output folder (replaced whole once the run is complete)")
+    d.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace an existing --out folder that no eventbot command wrote",
+    )
     d.add_argument("--refinement", default="subpix", choices=["none", "subpix", "contour", "apriltag"])
     d.add_argument("--no-edge-refinement", action="store_true", help="keep OpenCV's corners as they are")
     d.add_argument(
@@ -85,8 +90,22 @@ def _check_generate(args: argparse.Namespace) -> None:
         )
 
 
+def _check_detect(args: argparse.Namespace) -> None:
+    """ValueError naming the option when --marker-size, --min-side or --max-skew is not a usable number (NaN and
+    infinity pass ``x > 0`` style checks, then fail on every image inside OpenCV)."""
+    if args.marker_size is not None and not (math.isfinite(args.marker_size) and args.marker_size > 0):
+        raise ValueError(f"--marker-size {args.marker_size}: expected a positive finite side in metres")
+    if not (math.isfinite(args.min_side) and args.min_side >= 0):
+        raise ValueError(f"--min-side {args.min_side}: expected a finite side >= 0 in pixels")
+    if not (math.isfinite(args.max_skew) and 0 <= args.max_skew <= 90):
+        raise ValueError(f"--max-skew {args.max_skew}: expected 0..90 degrees")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    from eventbot.signals import install_sigterm_handler
+
+    install_sigterm_handler()  # SIGTERM raises Terminated, a KeyboardInterrupt
     try:
         if args.command == "generate":
             from perception.aruco.printable import write_printable_marker
@@ -104,6 +123,7 @@ def main(argv: list[str] | None = None) -> int:
         from perception.aruco.media import detect_media, no_pose_note
         from perception.camera import load_camera
 
+        _check_detect(args)
         config = ArucoConfig(
             dictionary=args.dict,
             marker_size=args.marker_size,
@@ -118,25 +138,33 @@ def main(argv: list[str] | None = None) -> int:
         note = no_pose_note(camera, args.marker_size)
         if note:
             print(f"note: {note}: detecting markers only, no poses", file=sys.stderr)
-        s = detect_media(
-            args.inputs,
-            config,
-            args.out,
-            camera,
-            annotate=not args.no_annotate,
-            sequence=args.sequence,
-            progress=True,
+        from eventbot.run_folder import RunFolder
+
+        folder = RunFolder(
+            args.out, command="eventbot-aruco detect", overwrite=args.overwrite, inputs=args.inputs
         )
+        with (
+            folder as run
+        ):  # staged beside --out, swapped in whole: no stale frames of an earlier run survive
+            s = detect_media(
+                args.inputs,
+                config,
+                run.path,
+                camera,
+                annotate=not args.no_annotate,
+                sequence=args.sequence,
+                progress=True,
+            )
         for fail in s.failed:
             print(f"eventbot-aruco: error: {fail.error}", file=sys.stderr)
         print(
             f"{s.frames} frames from {s.sources} inputs: {s.detections} markers in {s.frames_with_markers} frames, "
-            f"ids {s.ids}; poses: {'yes' if s.pose else 'no'}; wrote {s.out_dir / 'detections.jsonl'}"
+            f"ids {s.ids}; poses: {'yes' if s.pose else 'no'}; wrote {folder.out / 'detections.jsonl'}"
         )
         if s.failed:
             print(
                 f"eventbot-aruco: {len(s.failed)} of {s.sources} inputs failed (listed in "
-                f"{s.out_dir / 'summary.json'}); the others were processed",
+                f"{folder.out / 'summary.json'}); the others were processed",
                 file=sys.stderr,
             )
             return 2
@@ -144,6 +172,11 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as e:
         print(f"eventbot-aruco: error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt as e:  # Ctrl-C, or SIGTERM (handled like it): 130 / 143
+        from eventbot.signals import exit_status, interrupt_reason
+
+        print(f"eventbot-aruco: {interrupt_reason(e)}", file=sys.stderr)
+        return exit_status(e)
     except OSError as e:  # --out is a file, not writable, disk full ...
         msg = f"{e.filename}: {e.strerror}" if e.filename and e.strerror else str(e)
         print(f"eventbot-aruco: error: {msg} (output --out {args.out})", file=sys.stderr)

@@ -18,6 +18,7 @@ boxes' collision shapes, which are the rendered geometry). A point that leaves a
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import tempfile
@@ -31,6 +32,7 @@ import cv2
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from eventbot.run_folder import RunFolder
 from sim.camera import look_at, project, render
 from sim.errors import SimError
 from sim.event_camera import EventCamera, EventCameraConfig, check_motion, plan_sample_times
@@ -458,11 +460,15 @@ def generate_sequence(
     out: str | Path | None = None,
     progress: bool = True,
     config: SequenceConfig | None = None,
+    overwrite: bool = False,
 ) -> SequenceInfo:
     """Render a preset for ``duration`` seconds and write an RPG-layout dataset to ``out`` (if given).
 
     The folder gets events.txt, images.txt + images/, calib.txt, groundtruth.txt (T_world_cam, OpenCV camera frame),
-    gt_tracks.txt (id t x y) and sequence.json (parameters and figures)."""
+    gt_tracks.txt (id t x y) and sequence.json (parameters and figures). It is written as a run folder
+    (:mod:`eventbot.run_folder`): staged beside ``out`` and swapped in whole, so an interrupted run never leaves new
+    events beside old frames and ground truth; an existing folder no eventbot command wrote is refused unless
+    ``overwrite``."""
     t_start = time.perf_counter()
     if preset not in PRESETS:
         raise SequenceError(f"unknown preset {preset!r}; expected one of {', '.join(PRESETS)}")
@@ -471,16 +477,23 @@ def generate_sequence(
     if int(seed) != seed or seed < 0:
         raise SequenceError(f"seed must be a non-negative integer, got {seed!r}")
     cfg = config or SequenceConfig()
+    folder = None
     if out is not None:
         out = Path(out)
         if out.exists() and not out.is_dir():
             raise SequenceError(f"{out}: the output path exists and is not a folder")
+        folder = RunFolder(
+            out, command="eventbot-events sequence", overwrite=overwrite
+        )  # checked before rendering
     rng = np.random.default_rng(int(seed))
-    scene = build_scene(preset, rng, cfg)
-    try:
-        return _generate(scene, preset, float(duration), int(seed), out, progress, cfg, rng, t_start)
-    finally:
-        scene.close()
+    with folder or contextlib.nullcontext() as run:
+        scene = build_scene(preset, rng, cfg)
+        try:
+            stage = run.path if run is not None else None
+            info = _generate(scene, preset, float(duration), int(seed), stage, progress, cfg, rng, t_start)
+        finally:
+            scene.close()
+    return info._replace(out=out)
 
 
 def _generate(scene, preset, duration, seed, out, progress, cfg, rng, t_start) -> SequenceInfo:
@@ -558,7 +571,7 @@ def _generate(scene, preset, duration, seed, out, progress, cfg, rng, t_start) -
     if out is not None:
         meta = {
             "config": asdict(cfg),
-            "summary": {k: (str(v) if isinstance(v, Path) else v) for k, v in info._asdict().items()},
+            "summary": {k: v for k, v in info._asdict().items() if k != "out"},
         }
         (out / "sequence.json").write_text(json.dumps(meta, indent=2) + "\n")
     return info

@@ -14,8 +14,11 @@ from typing import Any
 
 import numpy as np
 
+from eventbot.errors import quote, shorten
+from eventbot.yaml_loading import load_yaml
+from perception.aruco.dictionaries import DICTIONARIES, dictionary_size, is_dictionary
 from sim.errors import SimError
-from sim.markers import DICTIONARIES, dictionary_size, face_frame
+from sim.markers import face_frame
 
 WORLDS_DIR = Path(__file__).with_name("worlds")
 FACES = ("+x", "-x", "+y", "-y")
@@ -152,7 +155,7 @@ class _Node:
         return f"{self.path}.{k}" if self.path else k
 
     def fail(self, k: str, msg: str):
-        raise WorldFileError(f"{self.source}: {self.key(k)}: {msg}")
+        raise WorldFileError(f"{self.source}: {shorten(self.key(k), 120)}: {msg}")
 
     def get(self, k: str, default: Any = ..., *, kind: str = "any") -> Any:
         self.used.add(k)
@@ -183,7 +186,7 @@ class _Node:
 def _convert(v: Any, kind: str, fail) -> Any:
     def num(x):
         if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
-            fail(f"expected a finite number, got {x!r}")
+            fail(f"expected a finite number, got {quote(x)}")
         return float(x)
 
     if kind == "any":
@@ -193,30 +196,30 @@ def _convert(v: Any, kind: str, fail) -> Any:
     if kind == "pos":
         x = num(v)
         if x <= 0:
-            fail(f"expected a positive number, got {v!r}")
+            fail(f"expected a positive number, got {quote(v)}")
         return x
     if kind == "int":
         if isinstance(v, bool) or not isinstance(v, int):
-            fail(f"expected an integer, got {v!r}")
+            fail(f"expected an integer, got {quote(v)}")
         return v
     if kind == "str":
         if not isinstance(v, str):
-            fail(f"expected a string, got {v!r}")
+            fail(f"expected a string, got {quote(v)}")
         return v
     if kind.startswith("vec"):
         n = int(kind[3])
         if not isinstance(v, list | tuple) or len(v) != n:
-            fail(f"expected a list of {n} numbers, got {v!r}")
+            fail(f"expected a list of {n} numbers, got {quote(v)}")
         return tuple(num(x) for x in v)
     if kind == "pos3":
         t = _convert(v, "vec3", fail)
         if min(t) <= 0:
-            fail(f"expected 3 positive numbers, got {v!r}")
+            fail(f"expected 3 positive numbers, got {quote(v)}")
         return t
     if kind == "color":
         t = _convert(v, "vec3", fail)
         if not all(0 <= c <= 1 for c in t):
-            fail(f"expected an RGB colour with components in [0, 1], got {v!r}")
+            fail(f"expected an RGB colour with components in [0, 1], got {quote(v)}")
         return t
     raise AssertionError(kind)  # programming error, not input validation
 
@@ -270,7 +273,7 @@ def _obstacle(n: _Node) -> Obstacle:
         r, h = n.get("radius", kind="pos"), n.get("height", kind="pos")
         size = (2 * r, 2 * r, h)
     else:
-        n.fail("shape", f"expected 'box' or 'cylinder', got {shape!r}")
+        n.fail("shape", f"expected 'box' or 'cylinder', got {quote(shape)}")
     n.done()
     return Obstacle(shape, x, y, yaw, size, color)
 
@@ -286,15 +289,15 @@ def _marker(n: _Node, box_size: tuple[float, float, float]) -> MarkerSpec:
         quiet_zone=n.get("quiet_zone", MarkerSpec.quiet_zone, kind="num"),
     )
     n.done()
-    if m.dictionary not in DICTIONARIES:
+    if not is_dictionary(m.dictionary):
         n.fail(
             "dictionary",
-            f"unknown ArUco dictionary {m.dictionary!r}; expected one of {', '.join(DICTIONARIES)}",
+            f"unknown ArUco dictionary {quote(m.dictionary)}; expected one of {', '.join(DICTIONARIES)}",
         )
     if not 0 <= m.id < dictionary_size(m.dictionary):
         n.fail("id", f"id {m.id} is outside {m.dictionary} (0..{dictionary_size(m.dictionary) - 1})")
     if m.face not in FACES:
-        n.fail("face", f"expected one of {', '.join(FACES)}, got {m.face!r}")
+        n.fail("face", f"expected one of {', '.join(FACES)}, got {quote(m.face)}")
     if m.quiet_zone < 0:
         n.fail("quiet_zone", f"expected a non-negative width, got {m.quiet_zone}")
     check_marker_fits(m, box_size, lambda key, msg: n.fail(key, msg))
@@ -412,22 +415,22 @@ def start_problem(spec: WorldSpec, radius: float = ROBOT_RADIUS) -> str:
 
 
 def load_world_spec(name_or_path: str | Path) -> WorldSpec:
-    """A world by the name of a shipped world (``sim/worlds/<name>.yaml``) or by the path of a YAML file."""
-    import yaml
-
+    """A world by the name of a shipped world (``sim/worlds/<name>.yaml``) or by the path of a YAML file (read
+    with the project's bounded loader: size, alias expansion and duplicate keys checked)."""
     p = Path(name_or_path)
     if not p.suffix and not p.exists():
         shipped = WORLDS_DIR / f"{name_or_path}.yaml"
         if not shipped.exists():
             names = sorted(f.stem for f in WORLDS_DIR.glob("*.yaml"))
-            raise WorldFileError(f"no world named {name_or_path!r}; shipped worlds: {', '.join(names)}")
+            raise WorldFileError(
+                f"no world named {quote(str(name_or_path))}; shipped worlds: {', '.join(names)}"
+            )
         p = shipped
     if not p.exists():
         raise WorldFileError(f"{p}: world file not found")
-    try:
-        data = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as e:
-        raise WorldFileError(f"{p}: not valid YAML: {e}") from e
+    if not p.is_file():
+        raise WorldFileError(f"{p}: not a file")
+    data = load_yaml(p, error=WorldFileError, what="world file")
     return spec_from_dict(data, str(p))
 
 

@@ -464,10 +464,22 @@ def load_events(
 # --------------------------------------------------------------------------------------------------- other files
 
 
+def _utf8_lines(f, path: Path):
+    """The lines of a binary file object as text; a line that is not UTF-8 is a :class:`DatasetError` naming the
+    file and the line (a bare codec error names neither)."""
+    for lineno, raw in enumerate(f, 1):
+        try:
+            yield raw.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise DatasetError(
+                f"{path}: line {lineno}: not UTF-8 text (byte {exc.object[exc.start]:#04x}); a binary file?"
+            ) from None
+
+
 def _numeric_rows(path: Path, ncols: tuple[int, ...], what: str) -> list[list[float]]:
     rows = []
-    with open(path) as f:
-        for lineno, raw in enumerate(f, 1):
+    with open(path, "rb") as f:
+        for lineno, raw in enumerate(_utf8_lines(f, path), 1):
             s = raw.strip()
             if not s or s.startswith("#"):
                 continue
@@ -512,8 +524,8 @@ def read_images_txt(path: str | os.PathLike, *, check_files: bool = True) -> lis
     if not path.is_file():
         raise DatasetError(f"{path}: images list not found (expected lines 't images/frame_XXXXXXXX.png')")
     frames: list[Frame] = []
-    with open(path) as f:
-        for lineno, raw in enumerate(f, 1):
+    with open(path, "rb") as f:
+        for lineno, raw in enumerate(_utf8_lines(f, path), 1):
             s = raw.strip()
             if not s or s.startswith("#"):
                 continue

@@ -1,4 +1,7 @@
-"""One tracking run with its output folder: load, track, write tracks.txt / summary.json / config.json / figures."""
+"""One tracking run with its output folder: load, track, write tracks.txt / summary.json / config.json / figures.
+
+The folder follows the project's run-folder contract (:mod:`eventbot.run_folder`): everything is written into a
+staging sibling and swapped in when complete, so a failed or interrupted run leaves an earlier result whole."""
 
 from __future__ import annotations
 
@@ -9,8 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
+from eventbot.run_folder import RunFolder
 from tracker.config import TrackerConfig
-from tracker.io import read_dataset
+from tracker.io import DatasetError, read_dataset
 from tracker.pipeline import track_dataset
 from tracker.tracks import write_tracks
 
@@ -26,10 +30,19 @@ def run_tracking(
     cache: bool = True,
     progress: bool = True,
     preset_name: str = "",
+    overwrite: bool = False,
 ) -> dict:
-    """Track ``dataset_dir`` into ``out_dir``; returns the summary (also written as summary.json)."""
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    """Track ``dataset_dir`` into ``out_dir``; returns the summary (also written as summary.json).
+
+    ``out_dir`` is replaced as a whole once the run is complete; an existing folder not written by an eventbot
+    command is refused unless ``overwrite`` (:class:`eventbot.run_folder.RunFolderError`)."""
+    with RunFolder(out_dir, command="eventbot-track", overwrite=overwrite, inputs=[dataset_dir]) as run:
+        return _track_into(
+            run.path, dataset_dir, cfg, plots, sort_events, t_range, cache, progress, preset_name
+        )
+
+
+def _track_into(out_dir, dataset_dir, cfg, plots, sort_events, t_range, cache, progress, preset_name) -> dict:
     t_load = time.perf_counter()
     ds = read_dataset(dataset_dir, sort_events=sort_events, cache=cache)
     load_s = time.perf_counter() - t_load
@@ -40,7 +53,7 @@ def run_tracking(
         hi = np.searchsorted(ev["t"], t1) if t1 is not None else ev.size
         ds.events = ev[lo:hi]
         if ds.events.size == 0:
-            raise ValueError(f"{dataset_dir}: no events between t={t0} and t={t1} s")
+            raise DatasetError(f"{dataset_dir}: no events between t={t0} and t={t1} s")
     bar = None
     cb = None
     if progress:
@@ -56,7 +69,6 @@ def run_tracking(
     finally:
         if bar is not None:
             bar.close()
-    # every output is written once the tracking has succeeded: a failed run leaves an earlier result as it was
     (out_dir / "config.json").write_text(json.dumps({"preset": preset_name, **cfg.to_dict()}, indent=2))
     write_tracks(out_dir / "tracks.txt", result.tracks)
     n_ids = int(np.unique(result.tracks[:, 0]).size) if len(result.tracks) else 0
