@@ -206,7 +206,7 @@ def write_recording(path: str | os.PathLike, rec: Recording, format: str | None 
         return write_numpy(path, rec, fmt)
     raise FormatError(
         f"{path}: cannot write format {fmt or path.suffix!r}; writable: rpg (a folder), evt3, evt2, dat, hdf5, "
-        "rosbag, npy, npz (AEDAT4 is read only)"
+        "rosbag, npy, npz (AEDAT 4 is read only)"
     )
 
 
