@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from eventbot.errors import quote
+from eventbot.errors import quote, shorten
 from perception.errors import PerceptionError
 
 # ROS camera_info distortion models that OpenCV's pinhole functions (projectPoints, solvePnP) understand.
@@ -186,8 +186,12 @@ def load_opencv_calibration(path: str | os.PathLike) -> CameraModel:
                 )
             return n
 
-        K = node("camera_matrix").mat()
-        D = node("distortion_coefficients").mat()
+        try:
+            K = node("camera_matrix").mat()
+            D = node("distortion_coefficients").mat()
+        except cv2.error as e:  # a matrix node OpenCV cannot read (no dt, text data, ...)
+            msg = shorten(" ".join(str(e).split()), 200)
+            raise CameraError(f"{path}: a calibration matrix cannot be read ({msg})") from None
         if K is None:
             raise CameraError(f"{path}: key 'camera_matrix' is not a matrix")
         if D is None:
