@@ -28,7 +28,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--preset", required=True, choices=PRESETS)
     s.add_argument("--duration", type=float, default=5.0, help="seconds (default 5)")
     s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--out", required=True, help="output folder")
+    s.add_argument("--out", required=True, help="output folder (replaced whole once the dataset is complete)")
+    s.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace an existing --out folder that no eventbot command wrote",
+    )
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
     c = sub.add_parser(
         "convert",
@@ -52,7 +57,14 @@ def _sequence(args, parser) -> int:
         parser.error(f"--seed must be >= 0, got {args.seed}")
     from sim.sequences import generate_sequence
 
-    info = generate_sequence(args.preset, args.duration, args.seed, args.out, progress=not args.no_progress)
+    info = generate_sequence(
+        args.preset,
+        args.duration,
+        args.seed,
+        args.out,
+        progress=not args.no_progress,
+        overwrite=args.overwrite,
+    )
     summary = {k: (str(v) if k == "out" else v) for k, v in info._asdict().items()}
     print(
         f"{info.preset}: {info.n_events} events in {info.duration:g} s ({info.events_per_s:,.0f} events/s), "
