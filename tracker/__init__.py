@@ -1,7 +1,10 @@
 """Event-based feature tracking with the Iterative Closest Point algorithm.
 
 The paper's pipeline (binning, Shi-Tomasi corners, Canny edges, model-point patches, data points, point-to-point ICP,
-feature discard and reinitialisation) and its evaluation. Depends on numpy, OpenCV and open3d only.
+feature discard and reinitialisation) and its evaluation. Depends on numpy, SciPy, OpenCV and open3d (the paper's
+reference backend); numba only for the ``fast`` backend, imported when that backend is chosen (:mod:`tracker.backends`),
+so the reference path runs without it; matplotlib for the figures. Of the project's packages it imports only the core,
+:mod:`eventbot`.
 """
 
 from tracker.events import EVENT_DTYPE, make_events, validate_events

@@ -27,9 +27,8 @@ import numpy as np
 from numba import njit
 
 from tracker.config import IcpConfig, TrackingConfig
+from tracker.discard import move_and_discard_arrays
 from tracker.registration import (
-    BACKENDS,
-    BANK_BACKENDS,
     COLLINEAR_VAR,
     BatchRegistration,
     Feature,
@@ -412,7 +411,7 @@ def register_fast_bank(
 def register_fast(
     event_image: np.ndarray, features: list[Feature], half: int, tracking: TrackingConfig, icp: IcpConfig
 ) -> list[Registration]:
-    """The per-feature signature of :data:`tracker.registration.BACKENDS` (builds the search grids on each call)."""
+    """The per-feature signature of :func:`tracker.backends.get_backend` (builds the search grids on each call)."""
     bank = FeatureBank()
     bank.add(
         [f.id for f in features],
@@ -445,65 +444,5 @@ def icp_fast(source: np.ndarray, target: np.ndarray, cfg: IcpConfig):
     return T, float(fitness), float(rmse), bool(r00 * r11 - r01 * r10 < 0)
 
 
-BACKENDS["fast"] = register_fast
-BANK_BACKENDS["fast"] = register_fast_bank
-
-
-@njit(cache=True)
-def _move_and_discard(T, ok, centers, A, starved, m, w, h, max_step, max_starved):
-    """§3.4 for all features of an event frame (see :meth:`tracker.pipeline.Tracker._process`): corners and
-    accumulated transforms moved by T (the identity where the registration failed), starved-frame counts, and which
-    features stay. Returns (centers, A, starved, keep, n_data_points, n_step, n_border)."""
-    n_k = len(ok)
-    c_new = np.empty((n_k, 2))
-    a_new = np.empty((n_k, 3, 3))
-    st = np.empty(n_k, np.int64)
-    keep = np.empty(n_k, np.bool_)
-    n_data = n_step = n_border = 0
-    for k in range(n_k):
-        x0, y0 = centers[k, 0], centers[k, 1]
-        x = T[k, 0, 0] * x0 + T[k, 0, 1] * y0 + T[k, 0, 2]
-        y = T[k, 1, 0] * x0 + T[k, 1, 1] * y0 + T[k, 1, 2]
-        c_new[k, 0], c_new[k, 1] = x, y
-        for i in range(3):
-            for j in range(3):
-                a_new[k, i, j] = T[k, i, 0] * A[k, 0, j] + T[k, i, 1] * A[k, 1, j] + T[k, i, 2] * A[k, 2, j]
-        keep[k] = True
-        if ok[k]:
-            st[k] = 0
-            if max_step > 0 and np.hypot(x - x0, y - y0) > max_step:
-                keep[k] = False
-                n_step += 1
-            elif x < m or x > w - 1 - m or y < m or y > h - 1 - m:
-                keep[k] = False
-                n_border += 1
-        else:
-            st[k] = starved[k] + 1
-            if st[k] > max_starved:
-                keep[k] = False
-                n_data += 1
-    return c_new, a_new, st, keep, n_data, n_step, n_border
-
-
-def move_and_discard(
-    reg: BatchRegistration, bank: FeatureBank, margin: float, sensor_size, max_step, max_starved
-):
-    """Apply one event frame's registrations to ``bank`` (§3.4 discard rules); returns the drop counts
-    (data_points, step, border)."""
-    w, h = sensor_size
-    c, a, st, keep, n_data, n_step, n_border = _move_and_discard(
-        np.ascontiguousarray(reg.T, dtype=np.float64),
-        np.ascontiguousarray(reg.ok, dtype=np.bool_),
-        bank.centers,
-        bank.A,
-        bank.starved,
-        float(margin),
-        float(w),
-        float(h),
-        float(max_step),
-        int(max_starved),
-    )
-    bank.centers, bank.A, bank.starved = c, a, st
-    if n_data or n_step or n_border:
-        bank.keep(keep)
-    return n_data, n_step, n_border
+# §3.4 (tracker.discard), the same function compiled: ~15 us per event frame instead of ~70 us in numpy (60 features)
+move_and_discard_compiled = njit(cache=True)(move_and_discard_arrays)

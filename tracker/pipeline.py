@@ -13,12 +13,14 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
+from tracker.backends import load_backend
 from tracker.binning import Binner, EventFrame
 from tracker.config import TrackerConfig
 from tracker.detection import detect_features
+from tracker.discard import move_and_discard
+from tracker.errors import TrackerError
 from tracker.events import EventFormatError, validate_events
-from tracker.fast import move_and_discard
-from tracker.registration import Feature, FeatureBank, get_bank_backend
+from tracker.registration import Feature, FeatureBank
 
 
 class FrameLike(Protocol):
@@ -53,7 +55,7 @@ class ListFrameSource:
 
     def add(self, t: float, image: np.ndarray) -> None:
         if self._times and t < self._times[-1]:
-            raise ValueError(f"frame at t={t} s arrives before the last frame (t={self._times[-1]} s)")
+            raise TrackerError(f"frame at t={t} s arrives before the last frame (t={self._times[-1]} s)")
         self.frames.append(ArrayFrame(t, image))
         self._times.append(t)
 
@@ -116,7 +118,7 @@ class Tracker:
         self.sensor_size = sensor_size
         self.frames = frames
         self.binner = Binner(config.binning, sensor_size)
-        self.register = get_bank_backend(config.backend)
+        self.backend = load_backend(config.backend)
         self.bank = FeatureBank()  # the live features, as arrays
         self.stats = TrackerStats()
         self._next_id = 0
@@ -194,7 +196,7 @@ class Tracker:
             image = self._pending.load()
             if image.shape[1] != self.sensor_size[0] or image.shape[0] != self.sensor_size[1]:
                 where = getattr(self._pending, "path", f"t={self._pending.t:.6f} s")
-                raise ValueError(
+                raise TrackerError(
                     f"intensity frame {where} is {image.shape[1]}x{image.shape[0]}, expected the sensor's "
                     f"{self.sensor_size[0]}x{self.sensor_size[1]}"
                 )
@@ -243,19 +245,15 @@ class Tracker:
         self.stats.event_frames += 1
         t0 = time.perf_counter()
         bank = self.bank
-        reg = self.register(ef.image, bank, cfg.detection.half, cfg.tracking, cfg.icp)
+        reg = self.backend.register_bank(ef.image, bank, cfg.detection.half, cfg.tracking, cfg.icp)
         self.stats.seconds["registration"] += time.perf_counter() - t0
-        # §3.4: discard features without enough data points (after max_starved_frames), moved too far, or too
-        # close to the border; the others move with their registration (the identity where it failed)
-        tc = cfg.tracking
-        m = tc.edge_distance if tc.edge_distance > 0 else cfg.detection.half + tc.border_margin
-        n_data, n_step, n_border = move_and_discard(
-            reg, bank, m, self.sensor_size, tc.max_step, tc.max_starved_frames
+        # §3.4: discard features without enough data points, moved too far, or too close to the border; the others
+        # move with their registration (the identity where it failed)
+        gone = move_and_discard(
+            reg, bank, cfg.tracking, cfg.detection.half, self.sensor_size, self.backend.discard_arrays
         )
-        if n_data or n_step or n_border:
-            self.stats.dropped["data_points"] += n_data
-            self.stats.dropped["step"] += n_step
-            self.stats.dropped["border"] += n_border
+        for reason, n in gone._asdict().items():
+            self.stats.dropped[reason] += n
         self._emit(ef.t, bank.ids, bank.centers)
         self._live.append((ef.t, len(bank)))
         if self._need_init:
@@ -305,7 +303,7 @@ def track_events(
 def track_dataset(dataset, config: TrackerConfig, *, progress=None, chunk: int = 200_000) -> TrackResult:
     """Track features through a :class:`tracker.io.Dataset`."""
     if not dataset.frames:
-        raise ValueError(
+        raise TrackerError(
             f"{dataset.root}: the tracker needs intensity frames (images.txt) to detect features"
         )
     return track_events(

@@ -6,10 +6,11 @@ from pathlib import Path
 
 import numpy as np
 
+from tracker.backends import get_backend
 from tracker.binning import event_image
 from tracker.config import TrackerConfig
 from tracker.detection import detect_features
-from tracker.registration import Feature, apply, data_points, get_backend
+from tracker.registration import Feature, apply, data_points
 from tracker.tracks import split_tracks
 
 

@@ -2,7 +2,8 @@
 
 The tracker keeps its live features in a :class:`FeatureBank` (arrays); a backend registers all of them for one event
 frame and returns a :class:`BatchRegistration`. The per-feature backends (``open3d``, ``numpy``) are wrapped by
-:func:`register_bank_per_feature`; ``fast`` (:mod:`tracker.fast`) registers the bank directly.
+:func:`register_bank_per_feature`; ``fast`` (:mod:`tracker.fast`) registers the bank directly. :mod:`tracker.backends`
+picks one by name.
 
 Each data point is paired with its nearest model point (§3.3.2), so the data points are open3d's *source* and the
 model points its *target*; the estimated transform is inverted to move the model points and the corner onto the data.
@@ -275,37 +276,6 @@ class FeatureBank:
 def register_bank_per_feature(
     event_image: np.ndarray, bank: FeatureBank, half: int, tracking: TrackingConfig, icp: IcpConfig, register
 ) -> BatchRegistration:
-    """A per-feature backend (the list signature of :data:`BACKENDS`) applied to a :class:`FeatureBank`."""
+    """A per-feature backend (the list signature of :func:`tracker.backends.get_backend`) applied to a
+    :class:`FeatureBank`."""
     return BatchRegistration.from_list(register(event_image, bank.features(), half, tracking, icp))
-
-
-BACKENDS = {"open3d": register_open3d, "numpy": register_numpy}
-BANK_BACKENDS: dict = {}  # name -> register(event_image, bank, half, tracking, icp) -> BatchRegistration
-
-
-def _load(name: str) -> None:
-    if name == "fast" and "fast" not in BACKENDS:
-        from tracker import fast  # noqa: F401  (registers itself)
-
-
-def get_backend(name: str):
-    """The per-feature signature: register(event_image, features, half, tracking, icp) -> list[Registration]."""
-    _load(name)
-    if name not in BACKENDS:
-        raise ValueError(
-            f"unknown tracker backend {name!r}; expected one of {sorted(set(BACKENDS) | {'fast'})}"
-        )
-    return BACKENDS[name]
-
-
-def get_bank_backend(name: str):
-    """register(event_image, bank, half, tracking, icp) -> BatchRegistration for backend ``name``."""
-    _load(name)
-    if name in BANK_BACKENDS:
-        return BANK_BACKENDS[name]
-    per_feature = get_backend(name)
-
-    def register(event_image, bank, half, tracking, icp):
-        return register_bank_per_feature(event_image, bank, half, tracking, icp, per_feature)
-
-    return register

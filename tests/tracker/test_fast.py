@@ -8,18 +8,16 @@ import pytest
 from scipy.spatial import cKDTree
 
 from tracker import fast
+from tracker.backends import get_backend, get_bank_backend, load_backend
 from tracker.binning import event_image
 from tracker.config import IcpConfig, TrackingConfig, preset
 from tracker.detection import detect_features
 from tracker.events import time_slice
 from tracker.pipeline import ArrayFrame, ListFrameSource, Tracker, track_events
 from tracker.registration import (
-    BACKENDS,
     FeatureBank,
     apply,
     data_points,
-    get_backend,
-    get_bank_backend,
     icp_numpy,
     icp_open3d,
     register_open3d,
@@ -191,7 +189,9 @@ def test_fast_registers_a_frame_like_open3d_on_the_same_features(rects_40_20, mo
 
 def test_per_feature_signature_equals_the_bank_path(rects_40_20):
     bank, img, cfg = _bank_on_rects(rects_40_20, moved=True)
-    assert get_backend("fast") is BACKENDS["fast"] is fast.register_fast
+    assert get_backend("fast") is fast.register_fast
+    assert get_bank_backend("fast") is fast.register_fast_bank
+    assert load_backend("fast").discard_arrays is fast.move_and_discard_compiled
     a = fast.register_fast(img, bank.features(), cfg.detection.half, cfg.tracking, cfg.icp)
     b = fast.register_fast_bank(img, bank, cfg.detection.half, cfg.tracking, cfg.icp).to_list()
     for ra, rb in zip(a, b, strict=True):

@@ -1,0 +1,68 @@
+"""The registration backends by name (``TrackerConfig.backend``): ``open3d`` (the paper's, §3.3.2), ``numpy`` and
+``fast``.
+
+Each backend is named here once, with what the tracker needs from it: the per-feature registration (a list of
+:class:`~tracker.registration.Feature` in, a list of :class:`~tracker.registration.Registration` out), the
+registration of a whole :class:`~tracker.registration.FeatureBank`, and the §3.4 discard rule (:mod:`tracker.discard`)
+as it runs with that backend. ``fast`` is compiled with numba, which is imported only when that backend is chosen: the
+reference path runs without numba installed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import NamedTuple
+
+from eventbot.errors import quote
+from tracker import discard, registration
+from tracker.config import ConfigError
+from tracker.registration import BatchRegistration, FeatureBank
+
+
+class Backend(NamedTuple):
+    name: str
+    register: Callable  # (event_image, features, half, tracking, icp) -> list[Registration]
+    register_bank: Callable  # (event_image, bank, half, tracking, icp) -> BatchRegistration
+    discard_arrays: Callable  # tracker.discard.move_and_discard_arrays, or its compiled twin
+
+
+def _per_feature(name: str, register: Callable) -> Backend:
+    def register_bank(event_image, bank: FeatureBank, half, tracking, icp) -> BatchRegistration:
+        return registration.register_bank_per_feature(event_image, bank, half, tracking, icp, register)
+
+    return Backend(name, register, register_bank, discard.move_and_discard_arrays)
+
+
+def _open3d() -> Backend:
+    return _per_feature("open3d", registration.register_open3d)
+
+
+def _numpy() -> Backend:
+    return _per_feature("numpy", registration.register_numpy)
+
+
+def _fast() -> Backend:
+    from tracker import fast  # imports numba: only when this backend is chosen
+
+    return Backend("fast", fast.register_fast, fast.register_fast_bank, fast.move_and_discard_compiled)
+
+
+LOADERS: dict[str, Callable[[], Backend]] = {"open3d": _open3d, "numpy": _numpy, "fast": _fast}
+NAMES = tuple(LOADERS)
+
+
+def load_backend(name: str) -> Backend:
+    """The backend called ``name`` (one of :data:`NAMES`)."""
+    if name not in LOADERS:
+        raise ConfigError(f"unknown tracker backend {quote(name)}; expected one of {list(NAMES)}")
+    return LOADERS[name]()
+
+
+def get_backend(name: str) -> Callable:
+    """The per-feature registration: register(event_image, features, half, tracking, icp) -> list[Registration]."""
+    return load_backend(name).register
+
+
+def get_bank_backend(name: str) -> Callable:
+    """register(event_image, bank, half, tracking, icp) -> BatchRegistration for backend ``name``."""
+    return load_backend(name).register_bank
