@@ -2,9 +2,9 @@
 
 The paper's pipeline (binning, Shi-Tomasi corners, Canny edges, model-point patches, data points, point-to-point ICP,
 feature discard and reinitialisation) and its evaluation. Depends on numpy, SciPy, OpenCV and open3d (the paper's
-reference backend); numba only for the ``fast`` backend, imported when that backend is chosen (:mod:`tracker.backends`),
-so the reference path runs without it; matplotlib for the figures. Of the project's packages it imports only the core,
-:mod:`eventbot`.
+reference backend); numba for the ``fast`` backend, imported when that backend is chosen (:mod:`tracker.backends`), and
+for the ``events.txt`` parser (:mod:`tracker.io`), so the tracker with the reference backend runs without numba on events
+held in memory; matplotlib for the figures. Of the project's packages it imports only the core, :mod:`eventbot`.
 """
 
 from tracker.events import EVENT_DTYPE, make_events, validate_events
