@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import math
+import os
 from dataclasses import dataclass
 
 import cv2
 
-from perception.aruco.dictionaries import dictionary_id
+from perception.aruco.dictionaries import apriltag_family, get_dictionary
 from perception.aruco.errors import ArucoError
 
 REFINEMENTS = {
@@ -18,6 +20,7 @@ REFINEMENTS = {
 
 
 POSE_POINTS = ("corners", "pattern")
+BACKENDS = ("auto", "opencv", "apriltag")
 
 
 @dataclass(frozen=True)
@@ -70,15 +73,39 @@ class ArucoConfig:
     # camera with a fitted blur, gamma and uneven lighting (perception.aruco.photometric). False: edge points only.
     photometric: bool = True
     photometric_max_cell_px: float = 6.0
+    # Width of the black border in cells (OpenCV markerBorderBits): 2 for Kalibr-style AprilTag grids.
+    marker_border_bits: int = 1
+    # OpenCV's detector-parameters file (YAML/XML as readDetectorParameters reads it, e.g. what a dataset ships):
+    # the keys it names override the settings above; the others keep their values here.
+    detector_params: str | None = None
+    # Who finds the quads: "opencv" (cv2.aruco), "apriltag" (the AprilTag 3 library, pupil-apriltags; AprilTag
+    # families only), or "auto": the AprilTag library for AprilTag families (on real tag36h11 photos it decodes tags
+    # OpenCV's defaults miss: benchmarks/aruco_real.py), OpenCV otherwise. Pose and refinement are the same after.
+    backend: str = "auto"
+    # The ids whose poses are refined (pattern, photometric); None: every marker. The others keep the pose of their
+    # (edge-refined) corners: refinement is the cost of a frame, spend it on the markers whose pose is used.
+    pose_ids: tuple[int, ...] | None = None
 
     def __post_init__(self) -> None:
-        dictionary_id(self.dictionary)
+        get_dictionary(self.dictionary)
+        if self.backend not in BACKENDS:
+            raise ArucoError(f"unknown backend '{self.backend}'; valid: {', '.join(BACKENDS)}")
+        if self.backend == "apriltag" and apriltag_family(self.dictionary) is None:
+            raise ArucoError(f"backend 'apriltag' needs an AprilTag dictionary, got {self.dictionary}")
+        if self.marker_border_bits < 1:
+            raise ArucoError(f"marker_border_bits must be >= 1, got {self.marker_border_bits}")
+        if self.detector_params is not None and not os.path.isfile(self.detector_params):
+            raise ArucoError(f"{self.detector_params}: no such detector-parameters file")
+        if not (math.isfinite(self.min_side_px) and self.min_side_px >= 0):
+            raise ArucoError(f"min_side_px must be a finite number of pixels >= 0, got {self.min_side_px}")
+        if not (math.isfinite(self.max_skew_deg) and 0 <= self.max_skew_deg <= 90):
+            raise ArucoError(f"max_skew_deg must be in [0, 90] degrees, got {self.max_skew_deg}")
         if self.refinement not in REFINEMENTS:
             raise ArucoError(
                 f"unknown corner refinement '{self.refinement}'; valid: {', '.join(REFINEMENTS)}"
             )
-        if self.marker_size is not None and not self.marker_size > 0:
-            raise ArucoError(f"marker_size must be positive metres or None, got {self.marker_size}")
+        if self.marker_size is not None and not (math.isfinite(self.marker_size) and self.marker_size > 0):
+            raise ArucoError(f"marker_size must be positive finite metres or None, got {self.marker_size}")
         if not 0.0 < self.decisive_ratio <= 1.0:
             raise ArucoError(f"decisive_ratio must be in (0, 1], got {self.decisive_ratio}")
         if self.decisive_gap_px < 0:

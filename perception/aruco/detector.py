@@ -31,7 +31,7 @@ import numpy as np
 
 from perception.aruco.config import REFINEMENTS, ArucoConfig
 from perception.aruco.corners import refine_corners_by_edges
-from perception.aruco.dictionaries import generate_marker, get_dictionary, marker_bits
+from perception.aruco.dictionaries import apriltag_family, generate_marker, get_dictionary, marker_bits
 from perception.aruco.errors import ArucoError
 from perception.aruco.geometry import quad_shape, rotation_angle_deg, square_object_points
 from perception.aruco.pattern_pose import pattern_edge_points, pattern_edges, refine_pose_by_pattern
@@ -136,6 +136,76 @@ def _to_gray(image: np.ndarray) -> np.ndarray:
     raise ArucoError(f"detect: expected a gray (H x W) or BGR (H x W x 3) image, got shape {img.shape}")
 
 
+# AprilTag library: a decoded tag is kept with at most this many corrected bits (tag16h5, 2 bits: dozens of false
+# tags on the real-image set, none with 0) and at least this decision margin (true tags on the real photos: 22-100)
+_APRILTAG_MAX_HAMMING = {"tag16h5": 0}
+_APRILTAG_MIN_MARGIN = 10.0
+
+
+def detector_parameters(config: ArucoConfig) -> cv2.aruco.DetectorParameters:
+    """OpenCV's DetectorParameters from the config; then the keys of ``config.detector_params`` (OpenCV's
+    detector-parameters YAML), which override."""
+    params = cv2.aruco.DetectorParameters()
+    params.cornerRefinementMethod = REFINEMENTS[config.refinement]
+    params.cornerRefinementWinSize = int(config.subpix_window)
+    params.cornerRefinementMaxIterations = int(config.subpix_max_iterations)
+    params.cornerRefinementMinAccuracy = float(config.subpix_min_accuracy)
+    params.detectInvertedMarker = bool(config.detect_inverted)
+    params.minDistanceToBorder = int(config.min_distance_to_border)
+    params.perspectiveRemovePixelPerCell = int(config.bit_pixels_per_cell)
+    params.perspectiveRemoveIgnoredMarginPerCell = float(config.bit_cell_margin)
+    params.markerBorderBits = int(config.marker_border_bits)
+    if config.detector_params is not None:
+        read_detector_parameters(config.detector_params, params)
+    return params
+
+
+def read_detector_parameters(path: str, params: cv2.aruco.DetectorParameters) -> cv2.aruco.DetectorParameters:
+    """``params`` with the keys of OpenCV's detector-parameters file ``path`` (YAML/XML); ArucoError naming the
+    file and the key whose value is not a number."""
+    try:
+        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    except cv2.error as e:
+        raise ArucoError(f"{path}: not an OpenCV detector-parameters file ({str(e).strip()[:200]})") from None
+    try:
+        root = fs.root()
+        keys = root.keys()
+        if not keys:
+            raise ArucoError(f"{path}: no detector parameters in the file")
+        # keys that are no DetectorParameters field are skipped, as OpenCV does: sample files of older versions
+        # carry some (the opencv_contrib tutorial's detector_params.yml: adaptiveThreshWinSize, minMarkerDistance)
+        for k in (k for k in keys if hasattr(params, k)):
+            if not root.getNode(k).isReal() and not root.getNode(k).isInt():
+                raise ArucoError(f"{path}: {k}: expected a number")
+        if not params.readDetectorParameters(root):
+            raise ArucoError(f"{path}: OpenCV could not read the detector parameters")
+    finally:
+        fs.release()
+    return params
+
+
+_APRILTAG_DETECTORS: dict[str, object] = {}  # family -> the library's detector, made once per process
+
+
+def _apriltag_detector(family: str):
+    """The AprilTag 3 library's detector (pupil-apriltags) for ``family``: full resolution (quad_decimate 1, as
+    the real-image answers were checked), one thread, edges refined by the library. One per family for the
+    process, never freed: with several families, freeing one corrupted the heap (glibc aborts, seen with
+    pupil-apriltags 1.0.4 over the real-image set, at the next allocation or at exit)."""
+    det = _APRILTAG_DETECTORS.get(family)
+    if det is None:
+        from pupil_apriltags import Detector
+
+        class _KeptDetector(Detector):
+            def __del__(self) -> None:  # never freed: the library's destructor corrupts the heap (see above)
+                pass
+
+        det = _APRILTAG_DETECTORS[family] = _KeptDetector(
+            families=family, nthreads=1, quad_decimate=1.0, refine_edges=True
+        )
+    return det
+
+
 class ArucoDetector:
     """Detects markers of one dictionary; with a camera model and marker size, estimates their poses."""
 
@@ -143,17 +213,16 @@ class ArucoDetector:
         config = ArucoConfig() if config is None else config
         self.config = config
         self.camera = camera
-        params = cv2.aruco.DetectorParameters()
-        params.cornerRefinementMethod = REFINEMENTS[config.refinement]
-        params.cornerRefinementWinSize = int(config.subpix_window)
-        params.cornerRefinementMaxIterations = int(config.subpix_max_iterations)
-        params.cornerRefinementMinAccuracy = float(config.subpix_min_accuracy)
-        params.detectInvertedMarker = bool(config.detect_inverted)
-        params.minDistanceToBorder = int(config.min_distance_to_border)
-        params.perspectiveRemovePixelPerCell = int(config.bit_pixels_per_cell)
-        params.perspectiveRemoveIgnoredMarginPerCell = float(config.bit_cell_margin)
-        self._detector = cv2.aruco.ArucoDetector(get_dictionary(config.dictionary), params)
-        self._bits = marker_bits(config.dictionary) + 2
+        self._detector = cv2.aruco.ArucoDetector(
+            get_dictionary(config.dictionary), detector_parameters(config)
+        )
+        # "auto": the AprilTag library for AprilTag families with their standard one-cell border (it decodes no
+        # tag with a 2-cell border: the Kalibr grid of the real-image set)
+        auto = config.backend == "auto" and config.marker_border_bits == 1
+        family = apriltag_family(config.dictionary) if (auto or config.backend == "apriltag") else None
+        self._family = family
+        self._apriltag = _apriltag_detector(family) if family is not None else None
+        self._bits = marker_bits(config.dictionary) + 2 * config.marker_border_bits
         self._object_points = (
             square_object_points(config.marker_size) if config.marker_size is not None else None
         )
@@ -178,27 +247,48 @@ class ArucoDetector:
                 f"detect: the image is {gray.shape[1]} x {gray.shape[0]} but the camera model is "
                 f"{cam.width} x {cam.height}"
             )
-        corners_list, ids, _ = self._detector.detectMarkers(gray)
-        if ids is None or len(ids) == 0:
-            return []
+        found = self.find_quads(gray)
+        cfg = self.config
+        pattern = cfg.pose_points == "pattern" and self.can_estimate_pose
+        g = gray.astype(np.float32) if (found and (cfg.edge_refinement or pattern)) else gray
         out = []
-        pattern = self.config.pose_points == "pattern" and self.can_estimate_pose
-        g = gray.astype(np.float32) if (self.config.edge_refinement or pattern) else gray
-        for c, mid in sorted(zip(corners_list, ids.reshape(-1)), key=lambda p: int(p[1])):
-            corners = np.asarray(c, dtype=np.float64).reshape(4, 2)
-            if self.config.edge_refinement:
-                for _ in range(self.config.edge_iterations):
+        for mid, corners in found:
+            refine = cfg.pose_ids is None or mid in cfg.pose_ids
+            if cfg.edge_refinement and refine:
+                for _ in range(cfg.edge_iterations):
                     corners = refine_corners_by_edges(g, corners, self._bits, cam)
             _, min_side, skew = quad_shape(corners)
-            if min_side < self.config.min_side_px or skew > self.config.max_skew_deg:
+            if min_side < cfg.min_side_px or skew > cfg.max_skew_deg:
                 continue
-            det = self.from_corners(int(mid), corners, t)
-            if pattern and det.has_pose:
+            det = self.from_corners(mid, corners, t)
+            if pattern and det.has_pose and refine:
                 det = self._refine_by_pattern(g, det)
-                if self.config.photometric:
+                if cfg.photometric:
                     det = self._refine_photometric(gray, det)
             out.append(det)
         return out
+
+    def find_quads(self, gray: np.ndarray) -> list[tuple[int, np.ndarray]]:
+        """(id, 4 x 2 corners TL TR BR BL) of the decoded markers, sorted by id: OpenCV's detector, or the AprilTag
+        library's for AprilTag families (``ArucoConfig.backend``)."""
+        if self._apriltag is not None:
+            tags = self._apriltag.detect(gray)
+            max_hamming = _APRILTAG_MAX_HAMMING.get(self._family, 2)
+            # the library's corners start one corner off and run the other way round: reorder to
+            # OpenCV's TL TR BR BL (checked against cv2.aruco on the same frames, tests/perception/test_aruco_real.py)
+            found = [
+                (int(d.tag_id), np.asarray(d.corners, dtype=np.float64)[[1, 0, 3, 2]])
+                for d in tags
+                if d.hamming <= max_hamming and d.decision_margin >= _APRILTAG_MIN_MARGIN
+            ]
+            return sorted(found, key=lambda p: p[0])
+        corners_list, ids, _ = self._detector.detectMarkers(gray)
+        if ids is None or len(ids) == 0:
+            return []
+        found = [
+            (int(i), np.asarray(c, dtype=np.float64).reshape(4, 2)) for c, i in zip(corners_list, ids.ravel())
+        ]
+        return sorted(found, key=lambda p: p[0])
 
     def _refine_by_pattern(self, g: np.ndarray, det: MarkerDetection) -> MarkerDetection:
         """Both IPPE poses refined on the marker's cell edges (:func:`refine_pose_by_pattern`). A refinement that
@@ -208,7 +298,9 @@ class ArucoDetector:
         ``_PATTERN_TRACKED_RATIO`` times when the chosen one is the one consistent with this id's previous pose."""
         edges = self._pattern_edges.get(det.id)
         if edges is None:
-            edges = pattern_edges(self.config.dictionary, det.id, self.config.marker_size)
+            edges = pattern_edges(
+                self.config.dictionary, det.id, self.config.marker_size, self.config.marker_border_bits
+            )
             self._pattern_edges[det.id] = edges
         cands = [
             PoseSolution(det.rvec, det.tvec, det.T_cam_marker, det.reprojection_error),
@@ -279,7 +371,8 @@ class ArucoDetector:
             return det
         grid = self._white_grids.get(det.id)
         if grid is None:
-            grid = white_grid(generate_marker(self.config.dictionary, det.id, self._bits) < 128)
+            border = self.config.marker_border_bits
+            grid = white_grid(generate_marker(self.config.dictionary, det.id, self._bits, border) < 128)
             self._white_grids[det.id] = grid
         fit = refine_pose_photometric(gray, self.camera, grid, self.config.marker_size, det.rvec, det.tvec)
         if fit is None or not fit.rms < fit.rms_start or fit.tvec[2] <= 0:

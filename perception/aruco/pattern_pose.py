@@ -16,13 +16,13 @@ from perception.aruco.geometry import square_object_points
 from perception.camera import CameraModel
 
 
-def pattern_edges(dictionary: str, marker_id: int, marker_size: float) -> np.ndarray:
+def pattern_edges(dictionary: str, marker_id: int, marker_size: float, border_bits: int = 1) -> np.ndarray:
     """The straight black/white boundaries of a marker's cell grid, quiet zone (white) included, one cell long each:
     N x 2 x 3 marker-frame end points (metres, z = 0), oriented so that black is on the left of a -> b seen with
     x right and y up (i.e. the right-hand normal of a -> b points into the white cell)."""
-    bits = marker_bits(dictionary) + 2
+    bits = marker_bits(dictionary) + 2 * border_bits
     black = np.zeros((bits + 2, bits + 2), bool)  # with a one-cell white ring (the quiet zone)
-    black[1:-1, 1:-1] = generate_marker(dictionary, marker_id, bits) < 128  # one pixel per cell
+    black[1:-1, 1:-1] = generate_marker(dictionary, marker_id, bits, border_bits) < 128  # one pixel per cell
     cell = marker_size / bits
     h = marker_size / 2.0
 
