@@ -1,125 +1,119 @@
-"""eventbot-mission: a simulated autonomous run (explore, detect the ArUco marker in parallel, drive to it)."""
+"""eventbot-mission: a simulated autonomous run (explore, detect the ArUco marker in parallel, drive to it).
+
+The mission is one config (behaviors.config.MissionConfig): the defaults, then --config FILE (YAML, TOML or
+JSON; a run folder's config.json reproduces that run), then --set KEY=VALUE, then the flags below.
+"""
 
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 
+from eventbot.arguments import image_size, non_negative_int, positive_float
+from eventbot.cli import add_version, run
 
-def _size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT such as 320x240, got {text!r}") from None
-    if w <= 0 or h <= 0:
-        raise argparse.ArgumentTypeError(f"camera size must be positive, got {text!r}")
-    return w, h
-
-
-def _positive(text: str) -> float:
-    """A finite number > 0 (NaN and infinity pass ``x <= 0`` checks; they are refused here)."""
-    try:
-        x = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (math.isfinite(x) and x > 0):
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
-    return x
-
-
-def _seed(text: str) -> int:
-    try:
-        x = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if x < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
-    return x
+#: flag destination -> config key
+_KEYS = {
+    "world": "world.source",
+    "seed": "seed",
+    "camera_profile": "camera.profile",
+    "camera_size": "camera.size",
+    "camera_rate": "camera.rate",
+    "dictionary": "target.dictionary",
+    "target_id": "target.id",
+    "marker_size": "target.marker_size",
+    "standoff": "tree.standoff",
+    "max_sim_time": "max_sim_time",
+    "gui": "world.gui",
+    "event_camera": "events.enabled",
+    "record": "output.record",
+}
 
 
 def parse_args(argv=None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog="eventbot-mission", description=__doc__)
-    p.add_argument(
-        "--world", default="default", help="default | a world YAML file | random (seeded by --seed)"
+    from behaviors.config import MissionConfig
+
+    d = MissionConfig()
+    p = argparse.ArgumentParser(
+        prog="eventbot-mission", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    p.add_argument("--seed", type=_seed, default=0, help="seed of the run (sensor noise, random world)")
-    p.add_argument("--camera-profile", default="sim", choices=["sim", "real-robot"])
+    add_version(p)
+    p.add_argument("--config", help="YAML/TOML/JSON file of config keys (e.g. a run folder's config.json)")
     p.add_argument(
-        "--camera-size",
-        type=_size,
-        default=None,
-        help="WIDTHxHEIGHT (default: the profile's, 640x480)",
-    )
-    p.add_argument(
-        "--camera-rate", type=_positive, default=None, help="Hz (default: the profile's, 30 or 1.7)"
-    )
-    p.add_argument(
-        "--dict",
-        dest="dictionary",
-        default=None,
-        help="target dictionary, e.g. DICT_4X4_50 (default: the world's marker)",
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="set one config key, e.g. tree.standoff=0.4",
     )
     p.add_argument(
-        "--target-id", type=int, default=None, help="target marker id (default: the world's marker)"
+        "--world", help=f"default | a world YAML file | random (seeded by --seed) (default: {d.world.source})"
     )
     p.add_argument(
-        "--marker-size",
-        type=_positive,
-        default=None,
-        help="printed marker side in m (default: from the world)",
+        "--seed",
+        type=non_negative_int,
+        help=f"seed of the run (sensor noise, random world) (default: {d.seed})",
     )
-    p.add_argument("--standoff", type=_positive, default=0.5, help="m in front of the marker to stop at")
-    p.add_argument("--max-sim-time", type=_positive, default=300.0, help="time budget in sim seconds")
-    p.add_argument("--gui", action="store_true", help="open pybullet's window")
+    p.add_argument("--camera-profile", choices=["sim", "real-robot"], help=f"(default: {d.camera.profile})")
+    p.add_argument("--camera-size", type=image_size, help="WIDTHxHEIGHT (default: the profile's, 640x480)")
+    p.add_argument("--camera-rate", type=positive_float, help="Hz (default: the profile's, 30 or 1.7)")
+    p.add_argument(
+        "--dict", dest="dictionary", help="target dictionary, e.g. DICT_4X4_50 (default: the world's marker)"
+    )
+    p.add_argument("--target-id", type=int, help="target marker id (default: the world's marker)")
+    p.add_argument(
+        "--marker-size", type=positive_float, help="printed marker side in m (default: from the world)"
+    )
+    p.add_argument(
+        "--standoff",
+        type=positive_float,
+        help=f"m in front of the marker to stop at (default: {d.tree.standoff})",
+    )
+    p.add_argument(
+        "--max-sim-time", type=positive_float, help=f"time budget in sim seconds (default: {d.max_sim_time})"
+    )
+    p.add_argument("--gui", action="store_const", const=True, help="open pybullet's window")
     p.add_argument(
         "--event-camera",
-        action="store_true",
+        action="store_const",
+        const=True,
         help="a DAVIS on the robot and the event-ICP feature tracker (metrics in summary.json)",
     )
     p.add_argument(
         "--record",
         nargs="?",
         const="mission.mcap",
-        default=None,
         metavar="FILE",
         help="also write the run as an MCAP file of ROS 2 topics in the run folder (default name mission.mcap; "
         "opens in Foxglove; needs the mcap packages of the [ros] extra, not ROS itself)",
     )
-    p.add_argument("--out", default="out/mission", help="run folder")
+    p.add_argument("--out", default="out/mission", help="run folder (default: out/mission)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     return p.parse_args(argv)
 
 
+def mission_config(a: argparse.Namespace):
+    """The config the arguments name: defaults, --config, --set, then the flags given."""
+    from behaviors.config import load_mission_config
+    from eventbot.configs import parse_set
+
+    overrides = parse_set(a.set)
+    overrides.update({key: getattr(a, dest) for dest, key in _KEYS.items() if getattr(a, dest) is not None})
+    return load_mission_config(a.config, overrides)
+
+
 def main(argv=None) -> int:
     a = parse_args(argv)
-    import dataclasses
 
-    from behaviors.mission import MissionConfig, MissionError, run_mission
-    from behaviors.tree import TreeConfig
+    def body() -> int:
+        from behaviors.mission import run_mission
 
-    cfg = MissionConfig(
-        world=a.world,
-        seed=a.seed,
-        camera_profile=a.camera_profile,
-        camera_size=a.camera_size,
-        camera_rate=a.camera_rate,
-        dictionary=a.dictionary,
-        target_id=a.target_id,
-        marker_size=a.marker_size,
-        max_sim_time=a.max_sim_time,
-        gui=a.gui,
-        event_camera=a.event_camera,
-        record=a.record,
-        tree=dataclasses.replace(TreeConfig(), standoff=a.standoff),
-    )
-    try:
+        cfg = mission_config(a)
         summary = run_mission(cfg, a.out, progress=None if a.quiet else lambda s: print(s, flush=True))
-    except (MissionError, ValueError, OSError) as exc:
-        print(f"eventbot-mission: error: {exc}", file=sys.stderr)
-        return 2
-    print(f"run folder: {a.out}")
-    return 0 if summary["success"] else 1
+        print(f"run folder: {a.out}")
+        return 0 if summary["success"] else 1
+
+    return run("eventbot-mission", body)
 
 
 if __name__ == "__main__":

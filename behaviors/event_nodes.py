@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+import numpy as np
 from py_trees.common import Status
 
 from behaviors.nodes import _Node
@@ -26,10 +27,14 @@ class EventFeatures(_Node):
         self.config = config or EventFeaturesConfig()
         self.source = None
         self.module: EventFeatureTracker | None = None
+        self.sink = None  # optional: event frames at the APS rate and the tracked features, as messages
+        self._chunks: list = []
+        self._aps_seen = False
 
     def setup(self, **kwargs) -> None:
         super().setup(**kwargs)
         self.source = kwargs.get("event_source", self.source)
+        self.sink = kwargs.get("sink", self.sink)
         if self.source is not None and self.module is None:
             self.module = EventFeatureTracker(self.source.K, self.source.sensor_size, self.config)
 
@@ -38,11 +43,27 @@ class EventFeatures(_Node):
             self.feedback_message = "no event camera"
             return Status.RUNNING
         for packet in self.source.poll_packets():
-            self.module.process(packet)
+            results = self.module.process(packet)
+            if self.sink is not None:
+                self._report(packet, results)
         live: LiveTracks = self.module.live
         self.bb.event_tracks = live
         self.feedback_message = f"{len(live.ids)} features, {live.n_events} events"
         return Status.RUNNING
+
+    def _report(self, packet, results) -> None:
+        """At every APS frame, an event frame of the events since the previous one (the first APS frame only
+        starts the stream); the features of every event frame the tracker completed."""
+        self._chunks.append(packet.events)
+        if packet.aps_frame is not None:
+            events = np.concatenate(self._chunks)
+            self._chunks = []
+            if self._aps_seen:
+                w, h = self.source.sensor_size
+                self.sink.write_events(events, w, h, packet.t)
+            self._aps_seen = True
+        for r in results:
+            self.sink.write_features(r.positions, r.frame.t)
 
 
 def event_outputs(node: EventFeatures, out: str | Path) -> dict | None:

@@ -23,6 +23,7 @@ during exploration pre-empts exploring at the next tick.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import py_trees
 
@@ -46,7 +47,6 @@ from behaviors.planning import ControllerConfig, PlannerConfig
 class TreeConfig:
     target_id: int = 0
     standoff: float = 0.5  # m in front of the marker
-    max_sim_time: float = 600.0  # s, time budget of the task
     detection: DetectionConfig = field(default_factory=DetectionConfig)
     frontier: FrontierConfig = field(default_factory=FrontierConfig)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
@@ -54,11 +54,9 @@ class TreeConfig:
     approach_controller: ControllerConfig = field(default_factory=lambda: ControllerConfig(max_v=0.25))
     nav: NavConfig = field(default_factory=NavConfig)
     coverage: CoverageConfig = field(default_factory=CoverageConfig)
-    # Event_Features (DAVIS -> event-ICP tracker -> /event_tracks) under ToBlackboard
-    event_camera: bool = False
 
 
-def build_task(cfg: TreeConfig) -> py_trees.behaviour.Behaviour:
+def build_task(cfg: TreeConfig, max_sim_time: float) -> py_trees.behaviour.Behaviour:
     approach = py_trees.composites.Sequence(
         "Approach_Marker",
         memory=False,
@@ -86,31 +84,50 @@ def build_task(cfg: TreeConfig) -> py_trees.behaviour.Behaviour:
         ],
     )
     task = py_trees.composites.Selector("Task", memory=False, children=[approach, explore])
-    return SimTimeout("Task_Timeout", task, cfg.max_sim_time)
+    return SimTimeout("Task_Timeout", task, max_sim_time)
 
 
-def build_tree(cfg: TreeConfig | None = None) -> py_trees.behaviour.Behaviour:
-    """The root of the mission tree (configuration only; handles come with ``setup``)."""
+class MissionTree(NamedTuple):
+    """The tree's root and the behaviours whose results the run folder reports (handles, not names)."""
+
+    root: py_trees.behaviour.Behaviour
+    detect: DetectAruco
+    events: EventFeatures | None  # with an event camera
+
+
+def build_mission_tree(
+    cfg: TreeConfig | None = None, max_sim_time: float = 300.0, task: bool = True, event_camera: bool = False
+) -> MissionTree:
+    """The mission tree (configuration only; handles come with ``setup``). ``task=False``: the sensor branch and
+    Detect_ArUco alone (perception while something else drives); ``event_camera``: Event_Features (DAVIS ->
+    event-ICP tracker -> /event_tracks) under ToBlackboard."""
     cfg = cfg or TreeConfig()
-    task = build_task(cfg)
+    events = EventFeatures("Event_Features") if event_camera else None
     to_bb = py_trees.composites.Parallel(
         "ToBlackboard",
         policy=py_trees.common.ParallelPolicy.SuccessOnAll(synchronise=False),
-        children=[
-            SensorsToBlackboard("Sensors_To_BB"),
-            CameraCoverageUpdate("Camera_Coverage", cfg.coverage),
-        ]
-        + ([EventFeatures("Event_Features")] if cfg.event_camera else []),
+        children=[SensorsToBlackboard("Sensors_To_BB"), CameraCoverageUpdate("Camera_Coverage", cfg.coverage)]
+        + ([events] if events is not None else []),
     )
-    return py_trees.composites.Parallel(
+    detect = DetectAruco("Detect_ArUco", cfg.target_id, cfg.detection)
+    if not task:
+        root = py_trees.composites.Parallel(
+            "Perception", policy=py_trees.common.ParallelPolicy.SuccessOnAll(synchronise=False)
+        )
+        root.add_children([to_bb, detect])
+        return MissionTree(root, detect, events)
+    task_node = build_task(cfg, max_sim_time)
+    root = py_trees.composites.Parallel(
         "Mission",
-        policy=py_trees.common.ParallelPolicy.SuccessOnSelected(children=[task], synchronise=False),
-        children=[
-            to_bb,
-            DetectAruco("Detect_ArUco", cfg.target_id, cfg.detection),
-            task,
-        ],
+        policy=py_trees.common.ParallelPolicy.SuccessOnSelected(children=[task_node], synchronise=False),
+        children=[to_bb, detect, task_node],
     )
+    return MissionTree(root, detect, events)
+
+
+def build_tree(cfg: TreeConfig | None = None, max_sim_time: float = 300.0) -> py_trees.behaviour.Behaviour:
+    """The root of the mission tree with its task (see :func:`build_mission_tree`)."""
+    return build_mission_tree(cfg, max_sim_time).root
 
 
 def find(root: py_trees.behaviour.Behaviour, name: str) -> py_trees.behaviour.Behaviour:

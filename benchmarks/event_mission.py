@@ -20,7 +20,9 @@ from pathlib import Path
 def _run(world: str, seed: int, events: bool, out: Path, max_sim_time: float) -> dict:
     from behaviors.mission import MissionConfig, run_mission
 
-    cfg = MissionConfig(world=world, seed=seed, event_camera=events, max_sim_time=max_sim_time)
+    cfg = MissionConfig(seed=seed, max_sim_time=max_sim_time).with_overrides(
+        {"world.source": world, "events.enabled": events}
+    )
     return run_mission(cfg, out)
 
 

@@ -77,8 +77,8 @@ def main(argv=None) -> int:
             if a.resume and (run_dir / "summary.json").exists():
                 s = json.loads((run_dir / "summary.json").read_text())
             else:
-                cfg = MissionConfig(
-                    world="random", seed=seed, camera_profile=prof, max_sim_time=a.max_sim_time
+                cfg = MissionConfig(seed=seed, max_sim_time=a.max_sim_time).with_overrides(
+                    {"world.source": "random", "camera.profile": prof}
                 )
                 try:
                     s = run_mission(cfg, run_dir)

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from perception.readings import SensorBatch
 from sim.errors import SimError
 from sim.event_camera import EventCamera, EventCameraConfig
 from sim.sensors import Camera, CameraConfig
@@ -300,16 +301,16 @@ class DavisRig:
     def __getattr__(self, name: str):
         return getattr(self.world, name)
 
-    def step(self, dt: float) -> list:
+    def step(self, dt: float) -> SensorBatch:
         if not (math.isfinite(dt) and dt >= 0):
             raise ValueError(f"DavisRig.step: dt must be a finite non-negative number of seconds, got {dt}")
         w = self.world
         hz = w.physics_hz
         self._t_target += dt
         n = round(self._t_target * hz) - round(w.time * hz)
-        out: list = []
+        out = SensorBatch()
         for _ in range(max(n, 0)):
-            out += w.step(1.0 / hz)
+            out.extend(w.step(1.0 / hz))
             self._packets += self.davis.poll(w.time, w.robot.T_world_base())
         return out
 

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.sensors import CameraImage, LidarScan, Odometry
+from sim.sensors import LidarScan
 
 
 @dataclass(frozen=True)
@@ -92,21 +92,20 @@ def run_scripted(
     n_steps = int(round(duration / cfg.control_dt))
     for _ in range(n_steps):
         world.robot.cmd_vel(*wander.command(scan))
-        for r in world.step(cfg.control_dt):
-            if isinstance(r, LidarScan):
-                scan = last_scan = r
-                counts["lidar"] += 1
-            elif isinstance(r, Odometry):
-                odom.append((r.x, r.y, r.yaw))
-                counts["odometry"] += 1
-            elif isinstance(r, CameraImage):
-                counts["camera"] += 1
-                latencies.append(r.t - r.stamp)
-                if r.stamp + 1e-9 >= next_frame:
-                    name = f"frames/frame_{r.stamp:08.3f}.png"
-                    cv2.imwrite(str(out_dir / name), cv2.cvtColor(r.rgb, cv2.COLOR_RGB2BGR))
-                    frames_written.append(name)
-                    next_frame = r.stamp + frames_every
+        batch = world.step(cfg.control_dt)
+        if batch.scans:
+            scan = last_scan = batch.scans[-1]
+        odom += [(r.x, r.y, r.yaw) for r in batch.odometry]
+        counts["lidar"] += len(batch.scans)
+        counts["odometry"] += len(batch.odometry)
+        counts["camera"] += len(batch.images)
+        for r in batch.images:
+            latencies.append(r.t - r.stamp)
+            if r.stamp + 1e-9 >= next_frame:
+                name = f"frames/frame_{r.stamp:08.3f}.png"
+                cv2.imwrite(str(out_dir / name), cv2.cvtColor(r.rgb, cv2.COLOR_RGB2BGR))
+                frames_written.append(name)
+                next_frame = r.stamp + frames_every
         truth.append(world.ground_truth_pose())
         if realtime:  # watching in the window: no faster than real time
             time.sleep(max(0.0, world.time - (time.perf_counter() - wall0)))

@@ -12,46 +12,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from perception.readings import CameraImage, LidarScan, Odometry  # typed once, for every backend
 from sim import camera as cam
 from sim.errors import SimError
-
-
-# ---------------------------------------------------------------------------------------------------- readings
-@dataclass(frozen=True, eq=False)
-class CameraImage:
-    t: float  # s, delivery time
-    stamp: float  # s, capture time (latency = t - stamp)
-    rgb: np.ndarray  # H x W x 3 uint8
-    K: np.ndarray  # 3 x 3 intrinsics, OpenCV convention
-    dist: np.ndarray  # (5,) distortion coefficients (zero: the renderer is an ideal pinhole)
-    T_world_cam: np.ndarray  # 4 x 4 ground truth at capture, OpenCV camera frame (evaluation only)
-    T_base_cam: np.ndarray  # 4 x 4 camera mount on the base
-    depth: np.ndarray | None = None  # H x W float32 m along the optical axis, if enabled
-
-
-@dataclass(frozen=True, eq=False)
-class LidarScan:
-    """Ranges in the lidar frame (x forward, y left, z up); +inf: no return within range_max;
-    -inf: an object closer than range_min (the REP 117 convention)."""
-
-    t: float  # s, capture = delivery time
-    angles: np.ndarray  # (N,) rad, counter-clockwise from the lidar's x axis
-    ranges: np.ndarray  # (N,) m
-    range_min: float
-    range_max: float
-    T_base_lidar: np.ndarray  # 4 x 4 mount on the base
-
-
-@dataclass(frozen=True)
-class Odometry:
-    """Wheel odometry, in the world frame from the true start pose (it drifts from there)."""
-
-    t: float
-    x: float
-    y: float
-    yaw: float
-    v: float  # m/s over the last update
-    w: float  # rad/s over the last update
 
 
 # ---------------------------------------------------------------------------------------------------- configs

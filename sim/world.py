@@ -12,16 +12,14 @@ from pathlib import Path
 
 import numpy as np
 
+from perception.readings import CameraImage, LidarScan, Odometry, SensorBatch
 from sim.markers import MarkerInfo, add_marker_body, write_marker_assets
 from sim.robot import Robot, RobotConfig
 from sim.sensors import (
     Camera,
     CameraConfig,
-    CameraImage,
     Lidar,
     LidarConfig,
-    LidarScan,
-    Odometry,
     OdometryConfig,
     WheelOdometry,
     camera_profile,
@@ -52,6 +50,7 @@ __all__ = [
     "CameraImage",
     "LidarScan",
     "Odometry",
+    "SensorBatch",
 ]
 
 PHYSICS_HZ = 240  # pybullet's default time step
@@ -141,8 +140,9 @@ class World:
         """Sim time in seconds."""
         return self._n / PHYSICS_HZ
 
-    def step(self, dt: float) -> list[CameraImage | LidarScan | Odometry]:
-        """Advance by ``dt`` seconds (rounded to whole physics steps, without drift); returns delivered readings."""
+    def step(self, dt: float) -> SensorBatch:
+        """Advance by ``dt`` seconds (rounded to whole physics steps, without drift); returns the readings
+        delivered meanwhile, split by type."""
         if not (math.isfinite(dt) and dt >= 0):
             raise ValueError(f"World.step: dt must be a finite non-negative number of seconds, got {dt}")
         if self._closed:
@@ -150,22 +150,22 @@ class World:
         pb, client, h = self._pb, self.client, 1.0 / PHYSICS_HZ
         self._t_target += dt
         n_target = round(self._t_target * PHYSICS_HZ)
-        out: list = []
+        out = SensorBatch()
         while self._n < n_target:
             self.robot.update(h)
             pb.stepSimulation(physicsClientId=client)
             self._n += 1
             t = self._n / PHYSICS_HZ
             if self.odometry.is_due(t):
-                out += self.odometry.poll(t, self.robot.wheel_angles())
+                out.odometry += self.odometry.poll(t, self.robot.wheel_angles())
             T = None
             if self.lidar.is_due(t):
                 T = self.robot.T_world_base()
-                out += self.lidar.poll(t, T)
+                out.scans += self.lidar.poll(t, T)
             if self.camera.is_due(t) or self.camera.has_pending:
                 T = self.robot.T_world_base() if T is None else T
-                out += self.camera.poll(t, T)
-        out.sort(key=lambda r: r.t)
+                out.images += self.camera.poll(t, T)
+        out.images.sort(key=lambda r: r.t)  # delivery order (latency jitter can swap two frames)
         return out
 
     # ------------------------------------------------------------------------------------------------ truth

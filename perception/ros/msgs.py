@@ -1,6 +1,6 @@
 """ROS 2 message objects from the project's readings, detections and maps (needs the ``[ros]`` extra).
 
-The contents are built once, as plain dicts, by :mod:`perception.recording` (shared with MCAP recordings); here
+The contents are built once, as plain dicts, by :mod:`perception.messages` (shared with MCAP recordings); here
 they become typed rclpy messages (:func:`to_ros`), and back (:func:`image_to_array`, :func:`camera_model`).
 """
 
@@ -13,7 +13,7 @@ from functools import cache
 
 import numpy as np
 
-from perception import recording
+from perception import messages
 from perception.camera import CameraModel
 from perception.errors import PerceptionError
 
@@ -93,10 +93,10 @@ def to_ros(type_name: str, content: dict):
 
 
 def topic_message(topic: str, content: dict):
-    """The message of one of the bridge's topics (:data:`perception.recording.TOPICS`)."""
-    if topic not in recording.TOPICS:
+    """The message of one of the bridge's topics (:data:`perception.messages.TOPICS`)."""
+    if topic not in messages.TOPICS:
         raise RosMessageError(f"unknown topic {topic!r}")
-    return to_ros(recording.TOPICS[topic], content)
+    return to_ros(messages.TOPICS[topic], content)
 
 
 # ------------------------------------------------------------------------------------------------ from ROS

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from behaviors.interface import CameraImage, LidarScan, Odometry, RobotInterface, SensorBatch
+from perception.readings import CameraImage, LidarScan, Odometry, SensorBatch
 
 
 def raycast(segments: np.ndarray, pose, n=360, max_range=8.0):
@@ -36,7 +36,7 @@ T_BASE_CAM = np.array([[0, 0, 1, 0.1], [-1, 0, 0, 0], [0, -1, 0, 0.3], [0, 0, 0,
 BLANK = np.broadcast_to(np.zeros((1, 1, 3), np.uint8), (240, 320, 3))  # a 320 x 240 image without the memory
 
 
-class KinematicRobot(RobotInterface):
+class KinematicRobot:
     """Unicycle among wall segments: exact motion, odometry, 10 Hz lidar, camera images at ``camera_rate``."""
 
     def __init__(self, segments, start=(0.0, 0.0, 0.0), dt=0.1, camera_rate=5.0, odom_scale=1.0):
@@ -55,6 +55,9 @@ class KinematicRobot(RobotInterface):
 
     def now(self):
         return self.t
+
+    def stop(self):
+        self.send_velocity(0.0, 0.0)
 
     def send_velocity(self, v, w):
         self.cmd = (float(v), float(w))
@@ -137,7 +140,7 @@ class GeometricDetector:
         return [FakeDetection(self.id, T_cm)]
 
 
-class ScriptedRobot(RobotInterface):
+class ScriptedRobot:
     """A robot whose clock is set by the test; records velocity commands; poll returns what the test queued."""
 
     def __init__(self):
@@ -147,6 +150,9 @@ class ScriptedRobot(RobotInterface):
 
     def now(self):
         return self.t
+
+    def stop(self):
+        self.send_velocity(0.0, 0.0)
 
     def send_velocity(self, v, w):
         self.commands.append((float(v), float(w)))

@@ -5,7 +5,6 @@ import py_trees
 from bt_fakes import T_BASE_CAM, FakeDetection, GeometricDetector, KinematicRobot, ScriptedRobot, box
 from py_trees.common import Status
 
-from behaviors.interface import CameraImage, LidarScan, Odometry
 from behaviors.navigation import ExploreFrontiers, NavigateToGoal, Recover
 from behaviors.nodes import (
     ComputeStandoffGoal,
@@ -18,6 +17,7 @@ from behaviors.nodes import (
     SimTimeout,
 )
 from perception.mapping import OccupancyGrid
+from perception.readings import CameraImage, LidarScan, Odometry
 from perception.slam import ScanMatchingSlam
 
 BB = py_trees.blackboard.Blackboard

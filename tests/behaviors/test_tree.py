@@ -76,9 +76,9 @@ def test_time_budget_fails_the_task():
     assert "time budget" in BB.get("/failure_reason")
 
 
-def run(robot, detector, initial, bounds, cfg, max_ticks=3000):
+def run(robot, detector, initial, bounds, cfg, max_ticks=3000, max_sim_time=600.0):
     slam = ScanMatchingSlam(grid=OccupancyGrid.around(bounds), initial_pose=initial)
-    root = build_tree(cfg)
+    root = build_tree(cfg, max_sim_time)
     tree = py_trees.trees.BehaviourTree(root)
     tree.setup(robot=robot, slam=slam, detector=detector)
     branches = []
@@ -118,7 +118,7 @@ def test_mission_time_budget_exhausted():
     walls = box(0, 0, 10, 3)
     robot = KinematicRobot(walls, start=(1.0, 1.0, 0.0))
     det = GeometricDetector(robot, (9.5, 1.5, 0.3), np.pi, marker_id=7)
-    root, _ = run(robot, det, (1.0, 1.0, 0.0), (0, 0, 10, 3), TreeConfig(target_id=7, max_sim_time=3.0))
+    root, _ = run(robot, det, (1.0, 1.0, 0.0), (0, 0, 10, 3), TreeConfig(target_id=7), max_sim_time=3.0)
     assert root.status == Status.FAILURE and robot.t <= 3.3
     assert "time budget" in BB.get("/failure_reason")
 

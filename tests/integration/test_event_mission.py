@@ -38,7 +38,7 @@ def test_event_camera_mission_tracks_features_that_match_the_reprojection_gt(tmp
     assert len(tracks) > 100 and len(gt) > 100
     assert len(list((out / "event_camera").glob("*.png"))) >= 2
     assert "Event_Features" in (out / "tree.txt").read_text(encoding="utf-8")
-    assert json.loads((out / "config.json").read_text())["event_camera"] is True
+    assert json.loads((out / "config.json").read_text())["events"]["enabled"] is True
 
 
 def test_without_the_flag_there_is_no_event_camera(tmp_path):

@@ -25,9 +25,7 @@ KEYS = (
 def test_default_world_mission_succeeds_and_writes_its_folder(tmp_path):
     out = tmp_path / "run"
     lines = []
-    summary = run_mission(
-        MissionConfig(world="default", seed=0, max_sim_time=150.0), out, progress=lines.append
-    )
+    summary = run_mission(MissionConfig(max_sim_time=150.0), out, progress=lines.append)
     assert all(k in summary for k in KEYS)
     assert summary["success"] is True, summary["reason"]
     assert summary["marker_position_error_m"] <= 0.05
@@ -44,7 +42,7 @@ def test_default_world_mission_succeeds_and_writes_its_folder(tmp_path):
     assert list((out / "overlays").glob("*.png"))
     assert any("explored" in s for s in lines)
     cfg = json.loads((out / "config.json").read_text())
-    assert cfg["target_id"] == 7 and cfg["dictionary"] == "DICT_4X4_50"
+    assert cfg["target"]["id"] == 7 and cfg["target"]["dictionary"] == "DICT_4X4_50"
 
 
 def test_time_budget_fails_cleanly_with_reason(tmp_path):
@@ -57,7 +55,7 @@ def test_time_budget_fails_cleanly_with_reason(tmp_path):
 
 def test_unknown_target_is_a_clear_error(tmp_path):
     with pytest.raises(MissionError, match="not in world"):
-        run_mission(MissionConfig(world="default", target_id=42), tmp_path / "x")
+        run_mission(MissionConfig().with_overrides({"target.id": 42}), tmp_path / "x")
     assert main(["--world", "default", "--target-id", "42", "--out", str(tmp_path / "y")]) == 2
 
 
@@ -67,7 +65,7 @@ def test_interrupted_run_still_writes_its_folder(tmp_path):
             raise KeyboardInterrupt  # what Ctrl-C raises in the loop
 
     out = tmp_path / "int"
-    cfg = MissionConfig(world="default", progress_period=1.0)
+    cfg = MissionConfig().with_overrides({"output.progress_period": 1.0})
     s = run_mission(cfg, out, progress=progress)
     assert s["success"] is False and s["reason"] == "interrupted"
     assert json.loads((out / "summary.json").read_text())["reason"] == "interrupted"
@@ -78,15 +76,15 @@ def test_interrupted_run_still_writes_its_folder(tmp_path):
 @pytest.mark.parametrize(
     "overrides, match",
     [
-        ({"dictionary": "DICT_NOPE", "target_id": 7, "marker_size": 0.16}, "DICT_NOPE"),
-        ({"marker_size": -0.1}, "-0.1"),
-        ({"dictionary": "DICT_4X4_50", "target_id": 50, "marker_size": 0.16}, "id 50"),
+        ({"target.dictionary": "DICT_NOPE", "target.id": 7, "target.marker_size": 0.16}, "DICT_NOPE"),
+        ({"target.marker_size": -0.1}, "-0.1"),
+        ({"target.dictionary": "DICT_4X4_50", "target.id": 50, "target.marker_size": 0.16}, "id 50"),
     ],
 )
 def test_bad_target_marker_is_refused_before_the_run(tmp_path, overrides, match):
     out = tmp_path / "bad"
     with pytest.raises(MissionError, match=match):
-        run_mission(MissionConfig(world="default", max_sim_time=5.0, **overrides), out)
+        run_mission(MissionConfig(max_sim_time=5.0).with_overrides(overrides), out)
     assert not (out / "tree.txt").exists()  # refused before the tree was set up
 
 
@@ -99,7 +97,7 @@ def _strict(text):
 
 def test_run_folder_json_is_strict_even_before_slam_has_a_pose(tmp_path):
     out = tmp_path / "tiny"
-    run_mission(MissionConfig(world="default", max_sim_time=0.05), out)
+    run_mission(MissionConfig(max_sim_time=0.05), out)
     s = _strict((out / "summary.json").read_text())
     assert s["success"] is False
     _strict((out / "config.json").read_text())
@@ -113,7 +111,7 @@ def test_summary_is_strict_json_when_slam_never_had_a_pose(tmp_path):
             raise KeyboardInterrupt
 
     out = tmp_path / "first"
-    run_mission(MissionConfig(world="default"), out, progress=interrupt)
+    run_mission(MissionConfig(), out, progress=interrupt)
     s = _strict((out / "summary.json").read_text())
     assert s["reason"] == "interrupted" and s["slam_drift_m"] is None
 
@@ -121,7 +119,7 @@ def test_summary_is_strict_json_when_slam_never_had_a_pose(tmp_path):
 def test_non_finite_numbers_are_written_as_null():
     import numpy as np
 
-    from behaviors.mission import _json
+    from behaviors.run_report import _json
 
     text = _json(
         {"a": float("nan"), "b": [np.inf, 1.5], "c": np.float64(-np.inf), "d": np.array([np.nan, 2.0])}

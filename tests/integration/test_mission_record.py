@@ -10,8 +10,8 @@ from behaviors.mission import MissionConfig, run_mission  # noqa: E402
 
 
 def test_a_short_run_is_recorded_even_when_the_budget_runs_out(tmp_path):
-    cfg = MissionConfig(
-        world="default", seed=1, max_sim_time=4.0, camera_size=(160, 120), camera_rate=5.0, record="run.mcap"
+    cfg = MissionConfig(seed=1, max_sim_time=4.0).with_overrides(
+        {"camera.size": "160x120", "camera.rate": 5.0, "output.record": "run.mcap"}
     )
     summary = run_mission(cfg, tmp_path)
     assert summary["success"] is False  # 4 s is not enough to find the marker

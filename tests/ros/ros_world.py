@@ -25,7 +25,7 @@ CAMERA_RATE = 10.0  # Hz
 
 def true_T_cam_marker(world_file) -> np.ndarray:
     """The marker's pose in the camera frame with the robot at its start pose (ground truth)."""
-    from perception.recording import se2_transform
+    from perception.messages import se2_transform
     from sim.sensors import CameraConfig
     from sim.world import load_world_spec
     from sim.world_spec import marker_pose

@@ -106,7 +106,7 @@ def bridge(world_file, tmp_path_factory):
     cmd = [
         sys.executable,
         "-m",
-        "perception.ros.cli",
+        "behaviors.ros.cli",
         "sim",
         "--world",
         str(world_file),
@@ -240,7 +240,7 @@ def test_mission_in_the_node_publishes_the_tree_and_records(world_file, tmp_path
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     w, h = CAMERA_SIZE
     mcap = tmp_path / "mission.mcap"
-    cmd = [sys.executable, "-m", "perception.ros.cli", "sim", "--world", str(world_file), "--mission"]
+    cmd = [sys.executable, "-m", "behaviors.ros.cli", "sim", "--world", str(world_file), "--mission"]
     cmd += ["--camera-size", f"{w}x{h}", "--rate", "2", "--max-sim-time", "60", "--record", str(mcap)]
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=domain_id)

@@ -7,7 +7,7 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from perception import recording  # noqa: E402
+from perception import messages as recording  # noqa: E402
 from perception.ros.msgs import (  # noqa: E402
     RosMessageError,
     camera_model,

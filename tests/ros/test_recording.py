@@ -15,17 +15,26 @@ pytest.importorskip("mcap_ros2")
 
 from ros_world import CAMERA_RATE, CAMERA_SIZE, true_T_cam_marker  # noqa: E402
 
-from perception.recording import (  # noqa: E402
+from behaviors.config import MissionConfig  # noqa: E402
+from behaviors.session import MissionSession  # noqa: E402
+from perception.message_definitions import DefinitionError  # noqa: E402
+from perception.messages import (  # noqa: E402
     TOPICS,
     McapRecorder,
     RecordingError,
-    RunRecorder,
     image_msg,
     message_types,
     schema_text,
 )
-from perception.ros.definitions import DefinitionError  # noqa: E402
-from perception.ros.sim_node import SimBridgeConfig, SimSession  # noqa: E402
+
+CLOCK_DT = 0.02  # s, the bridge's step (its /clock period)
+
+
+def _cfg(world_file, task: bool = False, **overrides) -> MissionConfig:
+    base = {"world.source": str(world_file), "camera.size": CAMERA_SIZE, "camera.rate": CAMERA_RATE}
+    return MissionConfig(task=task, max_sim_time=overrides.pop("max_sim_time")).with_overrides(
+        base | overrides
+    )
 
 
 def _read(path: Path):
@@ -43,14 +52,16 @@ def _read(path: Path):
     return msgs, kinds, times
 
 
-def _run(cfg: SimBridgeConfig, path: Path, drive_after: float | None = None) -> tuple[SimSession, Counter]:
+def _run(
+    cfg: MissionConfig, path: Path, drive_after: float | None = None, report_detections: bool = True
+) -> tuple[MissionSession, Counter]:
     with McapRecorder(path) as rec:
-        s = SimSession(cfg, [rec])
+        s = MissionSession(cfg, [rec], report_detections=report_detections)
         try:
             while not s.done:
                 if drive_after is not None and s.time >= drive_after:
                     s.command(0.25, 0.0)
-                s.step()
+                s.step(CLOCK_DT)
         finally:
             s.close()
     return s, Counter(rec.counts)
@@ -59,14 +70,7 @@ def _run(cfg: SimBridgeConfig, path: Path, drive_after: float | None = None) -> 
 @pytest.fixture(scope="module")
 def run(world_file, tmp_path_factory):
     path = tmp_path_factory.mktemp("rec") / "run.mcap"
-    cfg = SimBridgeConfig(
-        world=str(world_file),
-        camera_size=CAMERA_SIZE,
-        camera_rate=CAMERA_RATE,
-        real_time_factor=0.0,
-        max_sim_time=2.0,
-    )
-    session, counts = _run(cfg, path, drive_after=1.0)
+    session, counts = _run(_cfg(world_file, max_sim_time=2.0), path, drive_after=1.0)
     msgs, kinds, times = _read(path)
     return session, counts, msgs, kinds, times
 
@@ -90,13 +94,13 @@ def test_topics_types_and_counts(run):
         assert kinds[topic] == (TOPICS[topic], "ros2msg", "cdr"), topic
         assert len(msgs[topic]) == counts[topic], topic
     n = {k: len(v) for k, v in msgs.items()}
-    steps = round(2.0 / session.cfg.clock_dt)
+    steps = round(2.0 / CLOCK_DT)
     assert n["/clock"] == steps + 1
     assert 20 <= n["/camera/image_raw"] <= 21  # 10 Hz over 2 s of sim time
     assert n["/camera/camera_info"] == n["/camera/image_raw"] == n["/aruco/poses"] == n["/aruco/markers"]
     assert 20 <= n["/scan"] <= 21  # 10 Hz
     assert 100 <= n["/odom"] <= 101  # 50 Hz
-    assert 2 <= n["/map"] <= 3  # once per sim second
+    assert 2 <= n["/map"] <= 3  # once per sim second, and when the session ends
     assert n["/tf"] == n["/odom"] + n["/map"]  # odom -> base_link, map -> odom
     assert n["/tf_static"] == 1
 
@@ -137,19 +141,12 @@ def test_contents(run, world_file):
 
 def test_mission_tree_is_recorded(world_file, tmp_path):
     path = tmp_path / "mission.mcap"
-    cfg = SimBridgeConfig(
-        world=str(world_file),
-        camera_size=CAMERA_SIZE,
-        camera_rate=CAMERA_RATE,
-        real_time_factor=0.0,
-        max_sim_time=1.5,
-        mission=True,
-    )
-    session, _ = _run(cfg, path)
+    session, _ = _run(_cfg(world_file, task=True, max_sim_time=1.5), path)
     msgs, kinds, _ = _read(path)
     trees = msgs["/mission/tree"]
     assert kinds["/mission/tree"][0] == "std_msgs/msg/String"
     assert 3 <= len(trees) <= 5  # every 0.5 s of sim time
+    assert 2 <= len(msgs["/map"]) <= 3  # every sim second, and when the session ends
     assert "Detect_ArUco" in trees[-1].data and "Task" in trees[-1].data
     # the tree's detector writes the detections: the marker in front of the robot is seen
     assert any(m.poses for m in msgs["/aruco/poses"])
@@ -158,19 +155,11 @@ def test_mission_tree_is_recorded(world_file, tmp_path):
 
 def test_events_topic(world_file, tmp_path):
     path = tmp_path / "events.mcap"
-    cfg = SimBridgeConfig(
-        world=str(world_file),
-        camera_size=CAMERA_SIZE,
-        camera_rate=CAMERA_RATE,
-        real_time_factor=0.0,
-        max_sim_time=1.0,
-        events=True,
-        aruco=False,
-    )
-    session, _ = _run(cfg, path, drive_after=0.0)
+    cfg = _cfg(world_file, max_sim_time=1.0, **{"events.enabled": True})
+    session, _ = _run(cfg, path, drive_after=0.0, report_detections=False)
     msgs, _, _ = _read(path)
     assert "/aruco/poses" not in msgs
-    davis = session.events.davis
+    davis = session.rig.davis
     w, h = davis.sensor_size
     # rendered adaptively: at most 1 px of apparent motion between samples, many samples per camera frame
     assert (
@@ -188,31 +177,6 @@ def test_events_topic(world_file, tmp_path):
     feats = msgs["/tracker/features"]
     assert feats and max(len(f.points) for f in feats) >= 1  # the tracker follows features in the events
     assert all(0 <= p.x < w and 0 <= p.y < h for f in feats for p in f.points)
-
-
-def test_run_recorder_periods(tmp_path):
-    """The mission loop's recorder: /clock every tick, the map and the tree at their periods of sim time."""
-    from perception.mapping import OccupancyGrid
-
-    grid = OccupancyGrid.around((0.0, 0.0, 2.0, 1.0))
-    grid.integrate_scan((1.0, 0.5, 0.0), np.array([0.0, 1.5]), np.array([0.8, 0.4]), 8.0)
-    made = []
-
-    def tree() -> str:
-        made.append(1)
-        return "Mission\n└── Task"
-
-    with RunRecorder(tmp_path / "m.mcap", map_period=1.0, tree_period=0.5) as rec:
-        for k in range(31):  # 3 s at 10 Hz
-            rec.tick(0.1 * k, tree, grid, (0.0, 0.0, 0.0), final=k == 30)
-    msgs, _, _ = _read(tmp_path / "m.mcap")
-    assert len(msgs["/clock"]) == 31
-    assert len(msgs["/map"]) == 4  # t = 0, 1, 2, and the final tick at 3
-    assert len(msgs["/mission/tree"]) == len(made) == 7  # every 0.5 s, the tree made only when due
-    assert msgs["/mission/tree"][0].data.startswith("Mission")
-    assert len(msgs["/tf"]) == 4  # map -> odom with each map
-    with pytest.raises(RecordingError, match="positive"):
-        RunRecorder(tmp_path / "x.mcap", map_period=0.0)
 
 
 def test_schemas_parse_and_match_the_installed_definitions():
@@ -254,72 +218,8 @@ def test_bad_inputs(tmp_path):
     assert times["/clock"] == [500_000_000] and msgs["/clock"][0].clock.nanosec == 500_000_000
 
 
-def test_the_mission_loop_hooks(world_file, tmp_path):
-    """The hooks eventbot-mission --record uses: readings from each world step, the detector factory wrapped,
-    RunRecorder.tick after each tree tick."""
-    import dataclasses
-
-    import py_trees
-
-    from behaviors.mission import SimRobot
-    from behaviors.nodes import init_blackboard
-    from behaviors.tree import TreeConfig, build_tree
-    from perception.aruco import ArucoConfig, ArucoDetector
-    from perception.camera import CameraModel
-    from perception.mapping import OccupancyGrid
-    from perception.recording import recording_detector_factory
-    from perception.slam import ScanMatchingSlam
-    from sim.sensors import camera_profile
-    from sim.world import World, load_world_spec
-
-    class RecordingRobot(SimRobot):
-        def step(self, dt: float) -> None:
-            readings = self.world.step(dt)
-            self._batch.extend(readings)
-            rec.write_readings(readings)
-
-    cam = dataclasses.replace(
-        camera_profile("sim"), width=CAMERA_SIZE[0], height=CAMERA_SIZE[1], rate_hz=10.0
-    )
-    world = World(load_world_spec(world_file), camera=cam)
-    path = tmp_path / "mission.mcap"
-    try:
-        with RunRecorder(path) as rec:
-            rec.write_static_tf(cam.T_base_cam, world.lidar_config.T_base_lidar)
-            robot = RecordingRobot(world)
-            slam = ScanMatchingSlam(grid=OccupancyGrid.around(world.bounds), initial_pose=None)
-            init_blackboard()
-            root = build_tree(TreeConfig(target_id=3, max_sim_time=30.0))
-            tree = py_trees.trees.BehaviourTree(root)
-            cfg = ArucoConfig(dictionary="DICT_4X4_50", marker_size=0.2)
-            factory = recording_detector_factory(
-                lambda img: ArucoDetector(cfg, CameraModel(img.K, img.dist, *CAMERA_SIZE)), rec
-            )
-            tree.setup(robot=robot, slam=slam, detector_factory=factory)
-            for _ in range(15):  # 1.5 s of sim time
-                tree.tick()
-                rec.tick(
-                    robot.now(),
-                    lambda: py_trees.display.unicode_tree(root, show_status=True),
-                    slam.grid,
-                    slam.T_map_odom,
-                )
-                robot.step(0.1)
-    finally:
-        world.close()
-    msgs, _, _ = _read(path)
-    n = {k: len(v) for k, v in msgs.items()}
-    assert n["/clock"] == 15 and n["/mission/tree"] == 3 and n["/map"] == 2
-    assert 14 <= n["/camera/image_raw"] <= 16
-    assert (
-        n["/camera/image_raw"] - 2 <= n["/aruco/poses"] < n["/camera/image_raw"]
-    )  # the last ones not polled
-    assert sum(len(m.poses) for m in msgs["/aruco/poses"]) >= 10
-    assert n["/tf_static"] == 1 and n["/odom"] >= 70
-
-
 def test_camera_info_distortion_model_follows_the_coefficient_count():
-    from perception.recording import camera_info_msg
+    from perception.messages import camera_info_msg
 
     K = np.array([[200.0, 0, 80], [0, 200.0, 60], [0, 0, 1]])
     cases = {

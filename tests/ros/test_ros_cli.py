@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from perception.ros import cli
+from behaviors.ros import cli
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -34,7 +34,7 @@ def test_bad_config_is_an_error(monkeypatch, capsys):
     assert "real_time_factor" in capsys.readouterr().err
 
 
-def test_rclpy_only_inside_perception_ros():
+def test_rclpy_only_inside_the_ros_adapters():
     pattern = re.compile(r"^\s*(import rclpy|from rclpy)", re.M)
     offenders = []
     for pkg in ("tracker", "sim", "perception", "behaviors"):
@@ -47,7 +47,7 @@ def test_rclpy_only_inside_perception_ros():
 def test_recording_and_the_sim_session_work_without_rclpy():
     code = (
         "import sys; sys.modules['rclpy'] = None\n"
-        "import perception.recording, perception.ros, perception.ros.sim_node\n"
+        "import perception.messages, perception.ros, behaviors.ros.sim_bridge, behaviors.session\n"
         "assert perception.ros.available() is False\n"
         "print('ok')\n"
     )

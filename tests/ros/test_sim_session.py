@@ -1,4 +1,4 @@
-"""SimSession without ROS: outside velocity commands (no rclpy, no MCAP needed)."""
+"""A mission session without a task, as the ROS bridge runs it: outside velocity commands (no rclpy, no MCAP)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,9 @@ import math
 import pytest
 from ros_world import CAMERA_RATE, CAMERA_SIZE
 
-from perception.recording import MessageSink
-from perception.ros.sim_node import SimBridgeConfig, SimSession
+from behaviors.config import MissionConfig
+from behaviors.session import MissionSession
+from perception.messages import MessageSink
 
 
 class ListSink(MessageSink):
@@ -25,14 +26,10 @@ class ListSink(MessageSink):
 
 @pytest.fixture
 def session(world_file):
-    cfg = SimBridgeConfig(
-        world=str(world_file),
-        camera_size=CAMERA_SIZE,
-        camera_rate=CAMERA_RATE,
-        real_time_factor=0.0,
-        aruco=False,
+    cfg = MissionConfig(task=False, max_sim_time=None).with_overrides(
+        {"world.source": str(world_file), "camera.size": CAMERA_SIZE, "camera.rate": CAMERA_RATE}
     )
-    s = SimSession(cfg, [ListSink()])
+    s = MissionSession(cfg, [ListSink()], report_detections=False)
     yield s
     s.close()
 
@@ -41,10 +38,10 @@ def session(world_file):
 def test_non_finite_command_is_rejected_and_the_last_one_stays(session, bad, caplog):
     assert session.command(0.2, 0.0)
     x0 = session.world.robot.pose()[0]
-    with caplog.at_level(logging.WARNING, logger="perception.ros.sim_node"):
+    with caplog.at_level(logging.WARNING, logger="behaviors.session"):
         assert not session.command(*bad)
     assert "non-finite" in caplog.text
     assert session.cmd == (0.2, 0.0)
     for _ in range(10):  # 0.2 s: cmd_vel must not raise, and the robot keeps the last valid command
-        session.step()
+        session.step(0.02)
     assert session.world.robot.pose()[0] > x0 + 0.01

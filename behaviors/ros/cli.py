@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from eventbot.arguments import image_size
+from eventbot.cli import add_version, run
 from perception.ros import INSTALL_HINT, available
 
 
@@ -17,9 +19,8 @@ def _check_aruco(a: argparse.Namespace) -> None:
 
 
 def _parser() -> argparse.ArgumentParser:
-    from sim.sensors import parse_size  # numpy only; the bridge is a composition root (as sim_node)
-
     p = argparse.ArgumentParser(prog="eventbot-ros", description=__doc__)
+    add_version(p)
     sub = p.add_subparsers(dest="command", required=True)
     s = sub.add_parser("sim", help="the simulation as a node on the sim clock (/clock, sensors, perception)")
     s.add_argument(
@@ -29,7 +30,7 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--camera-profile", default="sim", choices=["sim", "real-robot"])
     s.add_argument(
         "--camera-size",
-        type=parse_size,
+        type=image_size,
         default=None,
         help="WIDTHxHEIGHT (default: the profile's, 640x480)",
     )
@@ -40,7 +41,9 @@ def _parser() -> argparse.ArgumentParser:
         default=1.0,
         help="real-time factor to pace to (default 1; 0: as fast as possible)",
     )
-    s.add_argument("--max-sim-time", type=float, default=None, help="stop after this many sim seconds")
+    s.add_argument(
+        "--max-sim-time", type=float, default=None, help="stop after this many sim seconds (mission: 300)"
+    )
     s.add_argument(
         "--mission", action="store_true", help="run the mission tree in the node (/cmd_vel ignored)"
     )
@@ -84,52 +87,51 @@ def main(argv=None) -> int:
         print(f"eventbot-ros: {INSTALL_HINT}", file=sys.stderr)
         return 1
     if a.command == "aruco":
-        names = {
-            "marker_size": a.marker_size,
-            "dictionary": a.dictionary,
-            "camera_frame": a.camera_frame,
-            "image_topic": a.image_topic,
-            "camera_info_topic": a.camera_info_topic,
-        }
-        try:
-            _check_aruco(a)  # before rclpy.init: a bad value is a usage error, not a traceback
-            from perception.ros.aruco_node import run_aruco_node
+        return run("eventbot-ros", lambda: _aruco(a, ros_args))
+    return run("eventbot-ros", lambda: _sim(a, ros_args))
 
-            return run_aruco_node(
-                a.name, ["eventbot-ros", *ros_args], {k: v for k, v in names.items() if v is not None}
-            )
-        except ValueError as exc:  # ArucoError and the like (also from --ros-args -p values)
-            print(f"eventbot-ros: error: {exc}", file=sys.stderr)
-            return 2
 
-    from perception.ros.sim_node import BridgeError, SimBridgeConfig, run_sim_node
+def _aruco(a: argparse.Namespace, ros_args: list[str]) -> int:
+    names = {
+        "marker_size": a.marker_size,
+        "dictionary": a.dictionary,
+        "camera_frame": a.camera_frame,
+        "image_topic": a.image_topic,
+        "camera_info_topic": a.camera_info_topic,
+    }
+    _check_aruco(a)  # before rclpy.init: a bad value is a usage error, not a traceback
+    from perception.ros.aruco_node import run_aruco_node
 
-    try:
-        cfg = SimBridgeConfig(
-            world=a.world,
-            seed=a.seed,
-            camera_profile=a.camera_profile,
-            camera_size=a.camera_size,
-            camera_rate=a.camera_rate,
-            real_time_factor=a.rate,
-            max_sim_time=a.max_sim_time,
-            mission=a.mission,
-            aruco=not a.no_aruco,
-            events=a.events,
-            dictionary=a.dictionary,
-            target_id=a.target_id,
-            marker_size=a.marker_size,
-            gui=a.gui,
-        )
-        run_sim_node(
-            cfg,
-            record=a.record,
-            args=["eventbot-ros", *ros_args],
-            say=None if a.quiet else lambda s: print(s, flush=True),
-        )
-    except (BridgeError, ValueError, OSError) as exc:
-        print(f"eventbot-ros: error: {exc}", file=sys.stderr)
-        return 2
+    return run_aruco_node(
+        a.name, ["eventbot-ros", *ros_args], {k: v for k, v in names.items() if v is not None}
+    )
+
+
+def _sim(a: argparse.Namespace, ros_args: list[str]) -> int:
+    from behaviors.config import MissionConfig
+    from behaviors.ros.sim_bridge import BridgeConfig, run_sim_node
+
+    flags = {
+        "world.source": a.world,
+        "seed": a.seed,
+        "camera.profile": a.camera_profile,
+        "camera.size": a.camera_size,
+        "camera.rate": a.camera_rate,
+        "target.dictionary": a.dictionary,
+        "target.id": a.target_id,
+        "target.marker_size": a.marker_size,
+        "world.gui": a.gui,
+        "events.enabled": a.events,
+    }
+    mission = MissionConfig(task=a.mission, max_sim_time=a.max_sim_time or (300.0 if a.mission else None))
+    mission = mission.with_overrides({k: v for k, v in flags.items() if v is not None})
+    cfg = BridgeConfig(mission=mission, real_time_factor=a.rate, publish_aruco=not a.no_aruco)
+    run_sim_node(
+        cfg,
+        record=a.record,
+        args=["eventbot-ros", *ros_args],
+        say=None if a.quiet else lambda s: print(s, flush=True),
+    )
     return 0
 
 

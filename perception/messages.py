@@ -1,8 +1,10 @@
-"""Run recording: the robot's sensors and perception as ROS 2 messages in an MCAP file (opens in Foxglove).
+"""The robot's sensors and perception as ROS 2 messages, and the sinks that deliver them.
 
-No ROS installation is needed: the ROS 2 message definitions (``ros2msg`` text, as in the Jazzy message packages)
-are held in :mod:`perception.ros.definitions` (no ROS needed there either) and messages are plain dicts,
-CDR-encoded by ``mcap-ros2-support``. The same dict builders feed the ROS 2 bridge (:mod:`perception.ros`), so topics, types and contents of a recording and of the live bridge agree.
+Messages are plain dicts with the fields of the ROS 2 Jazzy types (definitions as ``ros2msg`` text in
+:mod:`perception.message_definitions`; no ROS installation needed). A :class:`MessageSink` turns readings,
+detections, maps and the tree into topic messages (:data:`TOPICS`); :class:`McapRecorder` writes them into an MCAP
+file with CDR encoding (opens in Foxglove), the ROS 2 bridge publishes the same dicts (:mod:`perception.ros.msgs`
+converts them), so a recording and the live graph agree in topics, types and contents.
 
 Times are sim time: ``header.stamp`` is the capture time of a reading, an MCAP message's log time its delivery
 time (both seconds from the start of the run, as nanoseconds).
@@ -20,9 +22,10 @@ from pathlib import Path
 import numpy as np
 
 from perception.errors import PerceptionError
-from perception.ros.definitions import message_types, schema_text
+from perception.message_definitions import message_types, schema_text
+from perception.readings import SensorBatch
 
-__all__ = ["McapRecorder", "RunRecorder", "MessageSink", "TOPICS", "Frames", "schema_text", "message_types"]
+__all__ = ["McapRecorder", "MessageSink", "Fanout", "TOPICS", "Frames", "schema_text", "message_types"]
 
 
 class RecordingError(PerceptionError):
@@ -398,15 +401,40 @@ class MessageSink:
         """Tracked feature positions (pixels of the event camera)."""
         self._out("/tracker/features", features_msg(positions, t, self.frames.events), t)
 
-    def write_readings(self, readings: Iterable) -> None:
-        """Dispatch simulator readings (camera images, lidar scans, odometry) by their fields."""
-        for r in readings:
-            if hasattr(r, "rgb"):
-                self.write_camera(r)
-            elif hasattr(r, "ranges"):
-                self.write_scan(r)
-            elif hasattr(r, "yaw"):
-                self.write_odom(r)
+    def write_readings(self, batch: SensorBatch) -> None:
+        """The readings of a batch (odometry, scans, camera images), each type in delivery order."""
+        for o in batch.odometry:
+            self.write_odom(o)
+        for s in batch.scans:
+            self.write_scan(s)
+        for img in batch.images:
+            self.write_camera(img)
+
+
+class Fanout:
+    """Calls the same ``write_*`` method on several sinks (none: a no-op)."""
+
+    def __init__(self, sinks: list[MessageSink]):
+        self.sinks = list(sinks)
+
+    @property
+    def marker_size(self) -> float:
+        return self.sinks[0].marker_size if self.sinks else 0.1
+
+    @marker_size.setter
+    def marker_size(self, v: float) -> None:
+        for s in self.sinks:
+            s.marker_size = v
+
+    def __getattr__(self, name: str) -> Callable:
+        if not name.startswith("write_"):
+            raise AttributeError(name)
+
+        def call(*args, **kwargs):
+            for s in self.sinks:
+                getattr(s, name)(*args, **kwargs)
+
+        return call
 
 
 class McapRecorder(MessageSink):
@@ -452,44 +480,6 @@ class McapRecorder(MessageSink):
 
     def __exit__(self, *exc) -> None:
         self.close()
-
-
-class RunRecorder(McapRecorder):
-    """An :class:`McapRecorder` for a mission loop: after every tree tick call :meth:`tick`, which writes
-    ``/clock`` and, at their periods of sim time, ``/map`` (+ map -> odom) and ``/mission/tree``."""
-
-    def __init__(
-        self,
-        path: str | Path,
-        map_period: float = 1.0,  # s; slam_toolbox publishes every 5 s, a short run wants more
-        tree_period: float = 0.5,  # s; py_trees_ros publishes the tree on change, at most every tick
-        frames: Frames = Frames(),
-    ):
-        if not (map_period > 0 and tree_period > 0):
-            raise RecordingError(
-                f"map_period and tree_period must be positive, got {map_period}, {tree_period}"
-            )
-        super().__init__(path, frames)
-        self.map_period, self.tree_period = float(map_period), float(tree_period)
-        self._next_map = self._next_tree = 0.0
-
-    def tick(
-        self,
-        t: float,
-        tree: str | Callable[[], str] | None = None,
-        grid=None,
-        T_map_odom=None,
-        final: bool = False,
-    ) -> None:
-        """``tree``: the unicode tree, or a function making it (called only when due); ``final``: write the
-        map and tree now whatever the period."""
-        self.write_clock(t)
-        if grid is not None and (final or t + 1e-9 >= self._next_map):
-            self._next_map = t + self.map_period
-            self.write_map(grid, t, T_map_odom)
-        if tree is not None and (final or t + 1e-9 >= self._next_tree):
-            self._next_tree = t + self.tree_period
-            self.write_tree(tree() if callable(tree) else tree, t)
 
 
 def recording_detector_factory(factory: Callable, sink: MessageSink) -> Callable:

@@ -1,0 +1,130 @@
+"""The mission's one root config: world, robot, camera, target, tree, grid, SLAM, events and outputs.
+
+Every front end (``eventbot-mission``, the ROS 2 sim bridge, the benchmarks, the tests) builds a mission from a
+:class:`MissionConfig`. It loads like the tracker's config (:mod:`eventbot.configs`): a YAML, TOML or JSON file
+(``--config``; a run folder's ``config.json`` is one) and ``--set key=value`` overrides with dotted keys change only
+the keys they name; an unknown key is an error naming it. The run folder holds the config resolved (target, camera
+size and rate filled in), so ``eventbot-mission --config RUN/config.json`` runs the same mission again.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from behaviors.errors import BehaviorsError
+from behaviors.tree import TreeConfig
+from eventbot import configs
+from perception.mapping import GridConfig
+from perception.slam import SlamConfig
+
+
+class MissionError(BehaviorsError):
+    """Bad mission configuration (world, target marker, camera, a config key)."""
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    source: str = "default"  # "default", a world YAML file, or "random" (generated from the run's seed)
+    gui: bool = False  # open pybullet's window
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    control_dt: float = 0.1  # s, tree tick period on the robot clock (the lidar period)
+    cmd_timeout: float = (
+        0.6  # s: without a task, an outside velocity command stops after this (kobuki_node's)
+    )
+
+    def __post_init__(self):
+        for name in ("control_dt", "cmd_timeout"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise MissionError(f"robot.{name} must be a positive number of seconds, got {v!r}")
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    profile: str = "sim"  # sim (30 Hz, no latency) | real-robot (1.7 Hz with latency), the paper §4.7
+    size: tuple[int, int] | None = None  # (width, height); None: the profile's 640x480
+    rate: float | None = None  # Hz; None: the profile's
+
+    def __post_init__(self):
+        if self.size is not None and not (len(self.size) == 2 and all(int(v) > 0 for v in self.size)):
+            raise MissionError(
+                f"camera.size must be two positive integers (width, height), got {self.size!r}"
+            )
+        if self.rate is not None and not (math.isfinite(self.rate) and self.rate > 0):
+            raise MissionError(f"camera.rate must be a positive number of Hz, got {self.rate!r}")
+
+
+@dataclass(frozen=True)
+class TargetConfig:
+    dictionary: str | None = None  # None: the world's first marker's
+    id: int | None = None  # None: the world's first marker's
+    marker_size: float | None = None  # m, printed side; None: from the world file (known to the operator)
+
+    def __post_init__(self):
+        s = self.marker_size
+        if s is not None and not (math.isfinite(s) and s > 0):
+            raise MissionError(f"target.marker_size must be a positive number of metres, got {s!r}")
+
+
+@dataclass(frozen=True)
+class EventsConfig:
+    enabled: bool = False  # a DAVIS on the robot (sim.davis) and the event-ICP tracker in the tree
+
+
+@dataclass(frozen=True)
+class OutputConfig:
+    progress_period: float = 10.0  # s of sim time between progress lines
+    max_overlays: int = 12  # detection overlay frames in the run folder
+    record: str | None = None  # MCAP file name in the run folder (ROS 2 topics, opens in Foxglove), or None
+    map_period: float = 1.0  # s of sim time between map messages to the sinks
+    tree_period: float = 0.5  # s of sim time between tree snapshots to the sinks
+
+
+@dataclass(frozen=True)
+class MissionConfig:
+    seed: int = 0  # the run's one seed: sensor noise, the random world
+    max_sim_time: float | None = 300.0  # s, the mission's one time budget (None: until stopped, no task)
+    task: bool = True  # False: perception only, an outside command drives (the ROS bridge's cmd_vel mode)
+    world: WorldConfig = field(default_factory=WorldConfig)
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    target: TargetConfig = field(default_factory=TargetConfig)
+    tree: TreeConfig = field(default_factory=TreeConfig)
+    grid: GridConfig = field(default_factory=GridConfig)
+    slam: SlamConfig = field(default_factory=SlamConfig)
+    events: EventsConfig = field(default_factory=EventsConfig)
+    output: OutputConfig = field(default_factory=OutputConfig)
+
+    def __post_init__(self):
+        if self.seed < 0:
+            raise MissionError(f"seed must be >= 0, got {self.seed!r}")
+        t = self.max_sim_time
+        if t is not None and not (math.isfinite(t) and t > 0):
+            raise MissionError(f"max_sim_time must be a positive number of seconds or None, got {t!r}")
+        if self.task and t is None:
+            raise MissionError("max_sim_time: a mission with a task needs a time budget")
+
+    def with_overrides(self, overrides: dict[str, Any]) -> MissionConfig:
+        """This config with the dotted keys of ``overrides`` replaced (``{"world.source": "random"}``)."""
+        return configs.apply_overrides(self, overrides)
+
+
+def load_mission_config(
+    file: str | Path | None = None, overrides: dict[str, Any] | None = None
+) -> MissionConfig:
+    """The defaults, then a config file (YAML/TOML/JSON, e.g. a run folder's config.json), then overrides."""
+    cfg = MissionConfig()
+    try:
+        if file is not None:
+            cfg = configs.apply_overrides(cfg, configs.load_config_file(file))
+        if overrides:
+            cfg = configs.apply_overrides(cfg, overrides)
+    except configs.ConfigError as exc:
+        raise MissionError(f"{file}: {exc}" if file is not None else str(exc)) from None
+    return cfg
