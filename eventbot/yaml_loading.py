@@ -20,7 +20,9 @@ import yaml
 
 from eventbot.errors import EventbotError, quote, shorten
 
-MAX_BYTES = 1_000_000  # 500x the shipped worlds (~2 KB; ~17k obstacles); calibrations and configs are < 10 KB
+# 256 KiB: 100x the shipped worlds (~2 KB), ~4,000 obstacles; configs and calibrations are < 10 KB. Parsing costs
+# ~1.5 s per MB on this project's machines before any other check can run: the size bounds that cost
+MAX_BYTES = 262_144
 MAX_NODES = 200_000  # scalars + lists + mappings after alias expansion: ~20k obstacles, far beyond any scene
 MAX_DEPTH = 64  # nesting of lists/mappings; the project's files nest at most 4 deep
 
