@@ -6,16 +6,45 @@ import argparse
 import math
 import sys
 
+from eventbot.cli import add_version, run
+from perception.aruco.errors import ArucoError
+
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="eventbot-aruco", description=__doc__)
+    add_version(p)
     sub = p.add_subparsers(dest="command", required=True)
 
     d = sub.add_parser(
         "detect", help="detect markers (and their poses, with a calibration) in images or videos"
     )
     d.add_argument("inputs", nargs="+", metavar="INPUT", help="images, folders of images, or videos")
-    d.add_argument("--dict", default="DICT_ARUCO_ORIGINAL", help="dictionary name, e.g. DICT_4X4_50")
+    d.add_argument(
+        "--dict",
+        default="DICT_ARUCO_ORIGINAL",
+        help="dictionary name (DICT_4X4_50, DICT_APRILTAG_36h11, ...) or OpenCV's dictionary file (dict.yml)",
+    )
+    d.add_argument(
+        "--detector-params",
+        default=None,
+        metavar="FILE",
+        help="OpenCV detector-parameters YAML; the keys it names override the defaults",
+    )
+    d.add_argument(
+        "--border-bits", type=int, default=1, help="black border width in cells (2: Kalibr AprilTag grids)"
+    )
+    d.add_argument(
+        "--backend",
+        default="auto",
+        choices=["auto", "opencv", "apriltag"],
+        help="quad finder: auto = the AprilTag library for AprilTag families, OpenCV otherwise",
+    )
+    d.add_argument(
+        "--target-ids",
+        default=None,
+        metavar="ID,ID",
+        help="refine only these markers' poses (the others keep their corner pose); default: all",
+    )
     d.add_argument("--marker-size", type=float, default=None, help="side of the black square, metres")
     d.add_argument("--calib", default=None, help="OpenCV YAML/XML, ROS camera_info YAML or RPG calib.txt")
     d.add_argument("--out", required=True, help="output folder (replaced whole once the run is complete)")
@@ -68,23 +97,23 @@ def _check_generate(args: argparse.Namespace) -> None:
     from perception.aruco import marker_bits
 
     if not 50 <= args.dpi <= 4800:
-        raise ValueError(f"--dpi {args.dpi}: expected 50..4800")
+        raise ArucoError(f"--dpi {args.dpi}: expected 50..4800")
     if not (math.isfinite(args.size_mm) and args.size_mm > 0):
-        raise ValueError(f"--size-mm {args.size_mm}: expected a positive finite size in millimetres")
+        raise ArucoError(f"--size-mm {args.size_mm}: expected a positive finite size in millimetres")
     if not (math.isfinite(args.quiet_zone) and 1 <= args.quiet_zone <= 10):
-        raise ValueError(
+        raise ArucoError(
             f"--quiet-zone {args.quiet_zone}: expected 1..10 modules (the detector needs at least one)"
         )
     modules = marker_bits(args.dict) + 2
     side_px = round(args.size_mm / 25.4 * args.dpi)
     if side_px < modules:
-        raise ValueError(
+        raise ArucoError(
             f"--size-mm {args.size_mm:g} at --dpi {args.dpi} is {side_px} px, fewer than the {modules} modules "
             f"of {args.dict}: expected at least {modules * 25.4 / args.dpi:.2f} mm"
         )
     total_px = side_px * (1 + 2 * args.quiet_zone / modules)
     if total_px > MAX_PNG_SIDE_PX:
-        raise ValueError(
+        raise ArucoError(
             f"--size-mm {args.size_mm:g} at --dpi {args.dpi} with --quiet-zone {args.quiet_zone:g} gives a PNG "
             f"{total_px:.0f} px wide: expected at most {MAX_PNG_SIDE_PX} (lower --dpi or --size-mm)"
         )
@@ -94,93 +123,93 @@ def _check_detect(args: argparse.Namespace) -> None:
     """ValueError naming the option when --marker-size, --min-side or --max-skew is not a usable number (NaN and
     infinity pass ``x > 0`` style checks, then fail on every image inside OpenCV)."""
     if args.marker_size is not None and not (math.isfinite(args.marker_size) and args.marker_size > 0):
-        raise ValueError(f"--marker-size {args.marker_size}: expected a positive finite side in metres")
+        raise ArucoError(f"--marker-size {args.marker_size}: expected a positive finite side in metres")
     if not (math.isfinite(args.min_side) and args.min_side >= 0):
-        raise ValueError(f"--min-side {args.min_side}: expected a finite side >= 0 in pixels")
+        raise ArucoError(f"--min-side {args.min_side}: expected a finite side >= 0 in pixels")
     if not (math.isfinite(args.max_skew) and 0 <= args.max_skew <= 90):
-        raise ValueError(f"--max-skew {args.max_skew}: expected 0..90 degrees")
+        raise ArucoError(f"--max-skew {args.max_skew}: expected 0..90 degrees")
+
+
+def _target_ids(text: str | None) -> tuple[int, ...] | None:
+    if text is None:
+        return None
+    try:
+        return tuple(int(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise ArucoError(f"--target-ids {text[:80]!r}: expected comma-separated integers") from None
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The project's errors end in one line and exit 2, Ctrl-C 130, SIGTERM 143 (:func:`eventbot.cli.run`)."""
     args = _parser().parse_args(argv)
-    from eventbot.signals import install_sigterm_handler
+    return run("eventbot-aruco", lambda: _main(args))
 
-    install_sigterm_handler()  # SIGTERM raises Terminated, a KeyboardInterrupt
-    try:
-        if args.command == "generate":
-            from perception.aruco.printable import write_printable_marker
 
-            _check_generate(args)
-            res = write_printable_marker(
-                args.dict, args.id, args.size_mm, args.out, dpi=args.dpi, quiet_zone_modules=args.quiet_zone
-            )
-            print(
-                f"wrote {res.png} ({args.dpi} dpi) and {res.pdf} ({res.total_mm:.1f} mm square with quiet zone)"
-            )
-            return 0
+def _main(args: argparse.Namespace) -> int:
+    if args.command == "generate":
+        from perception.aruco.printable import write_printable_marker
 
-        from perception.aruco import ArucoConfig
-        from perception.aruco.media import detect_media, no_pose_note
-        from perception.camera import load_camera
-
-        _check_detect(args)
-        config = ArucoConfig(
-            dictionary=args.dict,
-            marker_size=args.marker_size,
-            refinement=args.refinement,
-            edge_refinement=not args.no_edge_refinement,
-            pose_points=args.pose_points,
-            photometric=not args.no_photometric,
-            min_side_px=args.min_side,
-            max_skew_deg=args.max_skew,
+        _check_generate(args)
+        res = write_printable_marker(
+            args.dict, args.id, args.size_mm, args.out, dpi=args.dpi, quiet_zone_modules=args.quiet_zone
         )
-        camera = load_camera(args.calib) if args.calib else None
-        note = no_pose_note(camera, args.marker_size)
-        if note:
-            print(f"note: {note}: detecting markers only, no poses", file=sys.stderr)
-        from eventbot.run_folder import RunFolder
-
-        folder = RunFolder(
-            args.out, command="eventbot-aruco detect", overwrite=args.overwrite, inputs=args.inputs
-        )
-        with (
-            folder as run
-        ):  # staged beside --out, swapped in whole: no stale frames of an earlier run survive
-            s = detect_media(
-                args.inputs,
-                config,
-                run.path,
-                camera,
-                annotate=not args.no_annotate,
-                sequence=args.sequence,
-                progress=True,
-            )
-        for fail in s.failed:
-            print(f"eventbot-aruco: error: {fail.error}", file=sys.stderr)
         print(
-            f"{s.frames} frames from {s.sources} inputs: {s.detections} markers in {s.frames_with_markers} frames, "
-            f"ids {s.ids}; poses: {'yes' if s.pose else 'no'}; wrote {folder.out / 'detections.jsonl'}"
+            f"wrote {res.png} ({args.dpi} dpi) and {res.pdf} ({res.total_mm:.1f} mm square with quiet zone)"
         )
-        if s.failed:
-            print(
-                f"eventbot-aruco: {len(s.failed)} of {s.sources} inputs failed (listed in "
-                f"{folder.out / 'summary.json'}); the others were processed",
-                file=sys.stderr,
-            )
-            return 2
         return 0
-    except ValueError as e:
-        print(f"eventbot-aruco: error: {e}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt as e:  # Ctrl-C, or SIGTERM (handled like it): 130 / 143
-        from eventbot.signals import exit_status, interrupt_reason
 
-        print(f"eventbot-aruco: {interrupt_reason(e)}", file=sys.stderr)
-        return exit_status(e)
-    except OSError as e:  # --out is a file, not writable, disk full ...
-        msg = f"{e.filename}: {e.strerror}" if e.filename and e.strerror else str(e)
-        print(f"eventbot-aruco: error: {msg} (output --out {args.out})", file=sys.stderr)
+    from perception.aruco import ArucoConfig
+    from perception.aruco.media import detect_media, no_pose_note
+    from perception.camera import load_camera
+
+    _check_detect(args)
+    config = ArucoConfig(
+        dictionary=args.dict,
+        marker_size=args.marker_size,
+        refinement=args.refinement,
+        edge_refinement=not args.no_edge_refinement,
+        pose_points=args.pose_points,
+        photometric=not args.no_photometric,
+        min_side_px=args.min_side,
+        max_skew_deg=args.max_skew,
+        marker_border_bits=args.border_bits,
+        detector_params=args.detector_params,
+        backend=args.backend,
+        pose_ids=_target_ids(args.target_ids),
+    )
+    camera = load_camera(args.calib) if args.calib else None
+    note = no_pose_note(camera, args.marker_size)
+    if note:
+        print(f"note: {note}: detecting markers only, no poses", file=sys.stderr)
+    from eventbot.run_folder import RunFolder
+
+    folder = RunFolder(
+        args.out, command="eventbot-aruco detect", overwrite=args.overwrite, inputs=args.inputs
+    )
+    with folder as staged:  # staged beside --out, swapped in whole: no stale frames of an earlier run survive
+        s = detect_media(
+            args.inputs,
+            config,
+            staged.path,
+            camera,
+            annotate=not args.no_annotate,
+            sequence=args.sequence,
+            progress=True,
+        )
+    for fail in s.failed:
+        print(f"eventbot-aruco: error: {fail.error}", file=sys.stderr)
+    print(
+        f"{s.frames} frames from {s.sources} inputs: {s.detections} markers in {s.frames_with_markers} frames, "
+        f"ids {s.ids}; poses: {'yes' if s.pose else 'no'}; wrote {folder.out / 'detections.jsonl'}"
+    )
+    if s.failed:
+        print(
+            f"eventbot-aruco: {len(s.failed)} of {s.sources} inputs failed (listed in "
+            f"{folder.out / 'summary.json'}); the others were processed",
+            file=sys.stderr,
+        )
         return 2
+    return 0
 
 
 if __name__ == "__main__":

@@ -47,7 +47,8 @@ class MediaError(PerceptionError):
 
 def expand_inputs(inputs: Sequence[str | os.PathLike]) -> list[Path]:
     """Files named directly (images or videos) and the image and video files in named folders (sorted, not
-    recursive; a sub-folder named like an image is not an input)."""
+    recursive; a sub-folder named like an image is not an input). A path that does not exist is kept: the run
+    reports it (:func:`detect_media`, ``failed``) and processes the others."""
     files: list[Path] = []
     for raw in inputs:
         p = Path(raw)
@@ -67,8 +68,8 @@ def expand_inputs(inputs: Sequence[str | os.PathLike]) -> list[Path]:
                     f"videos: {', '.join(VIDEO_SUFFIXES)})"
                 )
             files.append(p)
-        else:
-            raise MediaError(f"{p}: no such file or folder")
+        else:  # kept: the run names it and skips it like an unreadable file, and goes on with the others
+            files.append(p)
     if not files:
         raise MediaError("no input files given")
     return files
@@ -196,6 +197,8 @@ class _MediaRun:
         return draw_detections(frame, dets, self.camera, self.axis, self.note) if self.annotate else frame
 
     def run_video(self, f: Path) -> None:
+        if not f.exists():
+            raise MediaError(f"{f}: no such file or folder")
         self.det.reset()
         writer = None
         try:
@@ -210,6 +213,8 @@ class _MediaRun:
                 writer.release()
 
     def run_image(self, f: Path) -> None:
+        if not f.exists():
+            raise MediaError(f"{f}: no such file or folder")
         if not self.sequence:
             self.det.reset()
         drawn = self.handle(f, 0, None, read_image(f, ignore_orientation=self.camera is not None))
@@ -277,7 +282,7 @@ def detect_media(
 
 def _announced_frames(f: Path) -> int:
     """Frames an input announces (for the progress bar); a video that cannot be opened fails later, in the run."""
-    if not is_video(f):
+    if not is_video(f) or not f.exists():
         return 1
     try:
         return video_info(f).frames

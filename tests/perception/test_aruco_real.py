@@ -151,3 +151,57 @@ def test_single_marker_poses_agree_with_the_board_pose(name):
     assert max(angles) < 20.0  # no flip
     assert max(pos) < 1.0  # % of range
     assert np.mean(np.array(angles) <= 2.0) >= 0.9
+
+
+def test_cli_custom_dictionary_apriltag_and_a_missing_input(tmp_path, capsys):
+    from perception.cli import main
+
+    e = entry("ocvc_gboriginal.jpg")
+    missing = tmp_path / "nowhere.png"
+    args = ["detect", str(DATA / e["file"]), str(missing), "--dict", str(DATA / e["custom_dictionary"])]
+    assert main([*args, "--out", str(tmp_path / "o1"), "--no-annotate"]) == 2  # one input failed
+    out, err = capsys.readouterr()
+    assert "nowhere.png: no such file or folder" in err and "1 of 2 inputs failed" in err
+    assert "35 markers in 1 frames" in out  # the other input was processed
+    t = entry("dt_rotation_70.png")
+    args = ["detect", str(DATA / t["file"]), "--dict", "DICT_APRILTAG_36h11", "--marker-size", "0.065"]
+    args += ["--calib", str(DATA / t["calibration"]), "--out", str(tmp_path / "o2"), "--no-annotate"]
+    assert main(args) == 0
+    assert "ids [76]; poses: yes" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "option, value, message",
+    [
+        ("--marker-size", "inf", "--marker-size inf"),
+        ("--max-skew", "nan", "--max-skew nan"),
+        ("--min-side", "-5", "--min-side -5"),
+    ],
+)
+def test_cli_refuses_non_finite_or_negative_settings(tmp_path, capsys, option, value, message):
+    from perception.cli import main
+
+    img = DATA / entry("jl_tagtest.jpg")["file"]
+    assert main(["detect", str(img), option, value, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert f"eventbot-aruco: error: {message}" in err and "Traceback" not in err
+
+
+def test_cli_version(capsys):
+    from perception.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0 and capsys.readouterr().out.startswith("eventbot-aruco ")
+
+
+def test_a_calibration_full_of_nan_is_named(tmp_path):
+    calib = tmp_path / "nan_camera.yml"
+    fs = cv2.FileStorage(str(calib), cv2.FILE_STORAGE_WRITE)
+    fs.write("image_width", 640)
+    fs.write("image_height", 480)
+    fs.write("camera_matrix", np.full((3, 3), np.nan))
+    fs.write("distortion_coefficients", np.full((1, 5), np.nan))
+    fs.release()
+    with pytest.raises(ValueError, match=r"nan_camera.yml: .*(NaN|finite)"):
+        load_camera(calib)
