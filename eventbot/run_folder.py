@@ -168,7 +168,11 @@ class RunFolder:
         if self.committed:
             return
         if exc_type is None:
-            self.commit()
+            try:
+                self.commit()
+            except BaseException:
+                self.discard()
+                raise
         else:
             self.discard()
 

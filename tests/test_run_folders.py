@@ -237,3 +237,13 @@ def test_aruco_detect_refuses_its_input_folder_as_out(tmp_path, capsys):
     assert main(["detect", str(tmp_path), "--out", str(tmp_path), "--overwrite"]) == 2
     assert "holds the input" in capsys.readouterr().err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.png"]
+
+
+def test_a_folder_of_the_users_made_during_the_run_is_not_replaced(tmp_path):
+    out = tmp_path / "out"
+    with pytest.raises(RunFolderError, match="not written by an eventbot command"), RunFolder(out) as r:
+        _write(r.path, a="new")
+        out.mkdir()
+        _write(out, notes="the user's")
+    assert snapshot(out) == {"notes": b"the user's"}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
