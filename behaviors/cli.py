@@ -88,6 +88,11 @@ def parse_args(argv=None) -> argparse.Namespace:
         "opens in Foxglove; needs the mcap packages of the [ros] extra, not ROS itself)",
     )
     p.add_argument("--out", default="out/mission", help="run folder (default: out/mission)")
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace --out even when it is not an earlier eventbot run folder",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     return p.parse_args(argv)
 
@@ -109,9 +114,10 @@ def main(argv=None) -> int:
         from behaviors.mission import run_mission
 
         cfg = mission_config(a)
-        summary = run_mission(cfg, a.out, progress=None if a.quiet else lambda s: print(s, flush=True))
+        say = None if a.quiet else lambda s: print(s, flush=True)
+        summary = run_mission(cfg, a.out, progress=say, overwrite=a.overwrite)
         print(f"run folder: {a.out}")
-        return 0 if summary["success"] else 1
+        return 0 if summary["success"] else 1  # Ctrl-C / SIGTERM: 130 / 143 (eventbot.cli.run)
 
     return run("eventbot-mission", body)
 

@@ -66,9 +66,10 @@ def test_interrupted_run_still_writes_its_folder(tmp_path):
 
     out = tmp_path / "int"
     cfg = MissionConfig().with_overrides({"output.progress_period": 1.0})
-    s = run_mission(cfg, out, progress=progress)
+    with pytest.raises(KeyboardInterrupt):  # raised again once the folder is written
+        run_mission(cfg, out, progress=progress)
+    s = json.loads((out / "summary.json").read_text())
     assert s["success"] is False and s["reason"] == "interrupted"
-    assert json.loads((out / "summary.json").read_text())["reason"] == "interrupted"
     assert (out / "map.png").exists() and (out / "ticks.jsonl").exists()
     assert 0.9 <= s["sim_time_s"] <= 1.5
 
@@ -111,7 +112,8 @@ def test_summary_is_strict_json_when_slam_never_had_a_pose(tmp_path):
             raise KeyboardInterrupt
 
     out = tmp_path / "first"
-    run_mission(MissionConfig(), out, progress=interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        run_mission(MissionConfig(), out, progress=interrupt)
     s = _strict((out / "summary.json").read_text())
     assert s["reason"] == "interrupted" and s["slam_drift_m"] is None
 
@@ -125,3 +127,43 @@ def test_non_finite_numbers_are_written_as_null():
         {"a": float("nan"), "b": [np.inf, 1.5], "c": np.float64(-np.inf), "d": np.array([np.nan, 2.0])}
     )
     assert _strict(text) == {"a": None, "b": [None, 1.5], "c": None, "d": [None, 2.0]}
+
+
+WALL_CLOCK = {"wall_time_s", "real_time_factor", "cpu_time_s", "real_time_factor_cpu"}
+
+
+def test_a_run_folder_config_replays_the_run(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    argv = ["--world", "random", "--seed", "3", "--max-sim-time", "3", "--camera-size", "160x120", "--quiet"]
+    assert main([*argv, "--out", str(a)]) == 1  # 3 s is too short to arrive
+    assert main(["--config", str(a / "config.json"), "--out", str(b), "--quiet"]) == 1
+    sa, sb = (json.loads((d / "summary.json").read_text()) for d in (a, b))
+    assert {k: v for k, v in sa.items() if k not in WALL_CLOCK} == {
+        k: v for k, v in sb.items() if k not in WALL_CLOCK
+    }
+    assert (a / "ticks.jsonl").read_text() == (b / "ticks.jsonl").read_text()
+    assert json.loads((a / "config.json").read_text()) == json.loads((b / "config.json").read_text())
+
+
+def test_sigterm_ends_the_mission_with_its_folder_written(tmp_path):
+    import signal
+    import subprocess
+    import sys
+
+    out = tmp_path / "term"
+    cmd = [sys.executable, "-m", "behaviors.cli", "--max-sim-time", "200", "--camera-size", "160x120"]
+    proc = subprocess.Popen([*cmd, "--out", str(out)], stdout=subprocess.PIPE, text=True)
+    try:
+        for line in proc.stdout:  # the progress line at t = 0 comes after the tree's first tick
+            if line.startswith("t="):
+                break
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=60) == 143
+    finally:
+        proc.kill()
+        proc.stdout.close()
+    s = json.loads((out / "summary.json").read_text())
+    assert s["success"] is False and s["reason"] == "terminated"
+    assert json.loads((out / ".eventbot-run.json").read_text())["status"] == "terminated"
+    for name in ("config.json", "ticks.jsonl", "map.png", "tree.txt"):
+        assert (out / name).exists(), name
