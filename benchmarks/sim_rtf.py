@@ -47,9 +47,9 @@ def measure(world_name: str, duration: float, cam, lidar_on: bool) -> dict:
         wall0, cpu0 = time.perf_counter(), time.process_time()
         while world.time < duration - 1e-9:
             world.robot.cmd_vel(*(ctl.command(scan) if lidar_on else (0.3, 0.4)))
-            for r in world.step(0.1):
-                if hasattr(r, "ranges"):
-                    scan = r
+            batch = world.step(0.1)
+            if batch.scans:
+                scan = batch.scans[-1]
         wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
         frames = world.camera.frames_rendered
     out = {"rtf": world.time / wall, "rtf_cpu": world.time / cpu, "frames": frames}

@@ -11,12 +11,12 @@ import json
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from sim.sensors import LidarScan
+from perception.readings import LidarScan
 
 
 @dataclass(frozen=True)
@@ -59,6 +59,51 @@ class Wander:
         return v, w
 
 
+@dataclass
+class _Drive:
+    """What a scripted drive recorded."""
+
+    truth: list
+    odom: list
+    last_scan: object = None
+    counts: dict = field(default_factory=lambda: {"camera": 0, "lidar": 0, "odometry": 0})
+    latencies: list = field(default_factory=list)
+    frames_written: list = field(default_factory=list)
+    wall: float = 0.0
+
+
+def _drive(world, out_dir: Path, duration: float, frames_every: float, progress, cfg, realtime) -> _Drive:
+    import cv2
+
+    wander = Wander(cfg, world.rng)
+    rec = _Drive([world.ground_truth_pose()], [world.start_pose])
+    next_frame = 0.0
+    wall0 = time.perf_counter()
+    for _ in range(int(round(duration / cfg.control_dt))):
+        world.robot.cmd_vel(*wander.command(rec.last_scan))
+        batch = world.step(cfg.control_dt)
+        if batch.scans:
+            rec.last_scan = batch.scans[-1]
+        rec.odom += [(r.x, r.y, r.yaw) for r in batch.odometry]
+        rec.counts["lidar"] += len(batch.scans)
+        rec.counts["odometry"] += len(batch.odometry)
+        rec.counts["camera"] += len(batch.images)
+        for r in batch.images:
+            rec.latencies.append(r.t - r.stamp)
+            if r.stamp + 1e-9 >= next_frame:
+                name = f"frames/frame_{r.stamp:08.3f}.png"
+                cv2.imwrite(str(out_dir / name), cv2.cvtColor(r.rgb, cv2.COLOR_RGB2BGR))
+                rec.frames_written.append(name)
+                next_frame = r.stamp + frames_every
+        rec.truth.append(world.ground_truth_pose())
+        if realtime:  # watching in the window: no faster than real time
+            time.sleep(max(0.0, world.time - (time.perf_counter() - wall0)))
+        if progress is not None:
+            progress(world.time)
+    rec.wall = time.perf_counter() - wall0
+    return rec
+
+
 def run_scripted(
     world,
     out_dir: Path,
@@ -71,47 +116,24 @@ def run_scripted(
     """Drive ``world`` for ``duration`` sim seconds; write frames, figures and ``summary.json`` to ``out_dir``.
 
     ``realtime`` paces the run to the wall clock (for ``gui=True``); ``progress(t)`` is called after each step."""
-    import cv2
     import yaml
 
-    from sim.plots import save_lidar, save_topdown
     from sim.world_spec import spec_to_dict
 
     cfg = cfg or WanderConfig()
     out_dir = Path(out_dir)
     (out_dir / "frames").mkdir(parents=True, exist_ok=True)
     (out_dir / "world.yaml").write_text(yaml.safe_dump(spec_to_dict(world.spec), sort_keys=False))
-    wander = Wander(cfg, world.rng)
-    truth, odom = [world.ground_truth_pose()], [world.start_pose]
-    scan = last_scan = None
-    counts = {"camera": 0, "lidar": 0, "odometry": 0}
-    latencies: list[float] = []
-    frames_written: list[str] = []
-    next_frame = 0.0
-    wall0 = time.perf_counter()
-    n_steps = int(round(duration / cfg.control_dt))
-    for _ in range(n_steps):
-        world.robot.cmd_vel(*wander.command(scan))
-        batch = world.step(cfg.control_dt)
-        if batch.scans:
-            scan = last_scan = batch.scans[-1]
-        odom += [(r.x, r.y, r.yaw) for r in batch.odometry]
-        counts["lidar"] += len(batch.scans)
-        counts["odometry"] += len(batch.odometry)
-        counts["camera"] += len(batch.images)
-        for r in batch.images:
-            latencies.append(r.t - r.stamp)
-            if r.stamp + 1e-9 >= next_frame:
-                name = f"frames/frame_{r.stamp:08.3f}.png"
-                cv2.imwrite(str(out_dir / name), cv2.cvtColor(r.rgb, cv2.COLOR_RGB2BGR))
-                frames_written.append(name)
-                next_frame = r.stamp + frames_every
-        truth.append(world.ground_truth_pose())
-        if realtime:  # watching in the window: no faster than real time
-            time.sleep(max(0.0, world.time - (time.perf_counter() - wall0)))
-        if progress is not None:
-            progress(world.time)
-    wall = time.perf_counter() - wall0
+    rec = _drive(world, out_dir, duration, frames_every, progress, cfg, realtime)
+    summary = _summary(world, out_dir, duration, cfg, rec)
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+def _summary(world, out_dir: Path, duration: float, cfg: WanderConfig, rec: _Drive) -> dict:
+    from sim.plots import save_lidar, save_topdown
+
+    truth, odom, last_scan, latencies, wall = rec.truth, rec.odom, rec.last_scan, rec.latencies, rec.wall
     truth_a, odom_a = np.asarray(truth), np.asarray(odom)
     save_topdown(
         out_dir / "topdown.png",
@@ -134,13 +156,13 @@ def run_scripted(
         "final_pose_truth": list(final),
         "final_pose_odometry": list(final_odom),
         "odometry_error_m": math.dist(final[:2], final_odom[:2]),
-        "readings": counts,
+        "readings": rec.counts,
         "camera_frames_rendered": world.camera.frames_rendered,
         "camera_frames_dropped": world.camera.frames_dropped,
         "camera_latency_s": {"mean": float(np.mean(latencies)), "max": float(np.max(latencies))}
         if latencies
         else None,
-        "frames_written": frames_written,
+        "frames_written": rec.frames_written,
         "markers": [
             {
                 "dictionary": m.dictionary,
@@ -160,5 +182,4 @@ def run_scripted(
             "physics_hz": world.physics_hz,
         },
     }
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     return summary

@@ -157,9 +157,27 @@ def violations(root: Path) -> list[str]:
     return out
 
 
+def long_functions(root: Path, limit: int = 80) -> list[str]:
+    """Functions longer than ``limit`` lines, numba kernels (``@njit`` / ``@jit``) aside."""
+    out = []
+    for pkg in PACKAGES + ("benchmarks",):
+        for f in sorted((root / pkg).rglob("*.py")) if (root / pkg).is_dir() else []:
+            for node in ast.walk(ast.parse(f.read_text(encoding="utf-8"))):
+                if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                    kernel = any("jit" in ast.unparse(d) for d in node.decorator_list)
+                    n = node.end_lineno - node.lineno + 1
+                    if n > limit and not kernel:
+                        out.append(f"{f.relative_to(root)}:{node.lineno} {node.name} ({n} lines)")
+    return out
+
+
 # ---------------------------------------------------------------------------------------------------- tests
 def test_the_import_graph_follows_the_layers():
     assert violations(ROOT) == []
+
+
+def test_no_function_is_over_80_lines():
+    assert long_functions(ROOT) == []
 
 
 def test_the_checker_sees_a_cycle_and_an_arrow_against_the_direction(tmp_path):
