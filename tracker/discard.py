@@ -11,7 +11,7 @@ A feature is discarded when
 The survivors move with their registration (the identity where it failed), the corner and the accumulated transform
 of the model alike (§3.3.2). One rule for every backend: :func:`move_and_discard_arrays` is plain numpy, so the
 reference (open3d) path needs no compiler; the ``fast`` backend compiles the same function with numba
-(:data:`tracker.fast.move_and_discard_compiled`): for 60 features it takes ~70 us per event frame in numpy and ~15 us
+(:data:`tracker.fast.move_and_discard_compiled`): for 60 features it takes ~80 us per event frame in numpy and ~10 us
 compiled (timeit on this machine), next to ~170 us for the compiled registration of all features (default preset,
 simulated shapes_6dof, 2 s, seed 0).
 """
@@ -55,7 +55,10 @@ def move_and_discard_arrays(T, ok, centers, A, starved, m, w, h, max_step, max_s
     moved = np.empty_like(centers)
     moved[:, 0] = x
     moved[:, 1] = y
-    a_new = T[:, :, 0:1] * A[:, 0:1, :] + T[:, :, 1:2] * A[:, 1:2, :] + T[:, :, 2:3] * A[:, 2:3, :]
+    a_new = np.empty_like(A)
+    for i in range(3):  # element by element: compiled, this is half the time of one broadcast product
+        for j in range(3):
+            a_new[:, i, j] = T[:, i, 0] * A[:, 0, j] + T[:, i, 1] * A[:, 1, j] + T[:, i, 2] * A[:, 2, j]
     st = np.where(ok, 0, starved + 1)
     starved_out = ~ok & (st > max_starved)
     if max_step > 0:
