@@ -55,23 +55,23 @@ class CameraConfig:
 
     def __post_init__(self):
         if self.width <= 0 or self.height <= 0:
-            raise ValueError(
+            raise SimError(
                 f"CameraConfig: width and height must be positive, got {self.width}x{self.height}"
             )
         if not 0 < self.vfov_deg < 180:
-            raise ValueError(f"CameraConfig: vfov_deg must be in (0, 180), got {self.vfov_deg}")
+            raise SimError(f"CameraConfig: vfov_deg must be in (0, 180), got {self.vfov_deg}")
         if self.rate_hz <= 0:
-            raise ValueError(f"CameraConfig: rate_hz must be positive, got {self.rate_hz}")
+            raise SimError(f"CameraConfig: rate_hz must be positive, got {self.rate_hz}")
         if self.latency_s < 0 or self.latency_jitter_s < 0 or self.latency_jitter_s > self.latency_s:
-            raise ValueError(
+            raise SimError(
                 f"CameraConfig: need 0 <= latency_jitter_s <= latency_s, got {self.latency_jitter_s}, {self.latency_s}"
             )
         if not 0 <= self.dropout < 1:
-            raise ValueError(f"CameraConfig: dropout must be in [0, 1), got {self.dropout}")
+            raise SimError(f"CameraConfig: dropout must be in [0, 1), got {self.dropout}")
         if self.renderer not in ("tiny", "raster"):
-            raise ValueError(f"CameraConfig: renderer must be 'tiny' or 'raster', got {self.renderer!r}")
+            raise SimError(f"CameraConfig: renderer must be 'tiny' or 'raster', got {self.renderer!r}")
         if not (isinstance(self.supersample, int) and self.supersample >= 1):
-            raise ValueError(f"CameraConfig: supersample must be an integer >= 1, got {self.supersample!r}")
+            raise SimError(f"CameraConfig: supersample must be an integer >= 1, got {self.supersample!r}")
 
     @property
     def K(self) -> np.ndarray:
@@ -100,7 +100,7 @@ CAMERA_PROFILES = {
 def camera_profile(name: str) -> CameraConfig:
     """The camera config of a named profile: ``sim`` or ``real-robot``."""
     if name not in CAMERA_PROFILES:
-        raise ValueError(f"unknown camera profile {name!r}; expected one of {', '.join(CAMERA_PROFILES)}")
+        raise SimError(f"unknown camera profile {name!r}; expected one of {', '.join(CAMERA_PROFILES)}")
     return CAMERA_PROFILES[name]
 
 
@@ -143,13 +143,13 @@ class LidarConfig:
 
     def __post_init__(self):
         if self.beams < 1:
-            raise ValueError(f"LidarConfig: beams must be >= 1, got {self.beams}")
+            raise SimError(f"LidarConfig: beams must be >= 1, got {self.beams}")
         if not 0 <= self.range_min < self.range_max:
-            raise ValueError(
+            raise SimError(
                 f"LidarConfig: need 0 <= range_min < range_max, got {self.range_min}, {self.range_max}"
             )
         if self.rate_hz <= 0 or self.noise_std < 0:
-            raise ValueError(
+            raise SimError(
                 f"LidarConfig: rate_hz > 0 and noise_std >= 0 expected, got {self.rate_hz}, {self.noise_std}"
             )
 
@@ -172,7 +172,7 @@ class OdometryConfig:
 
     def __post_init__(self):
         if self.rate_hz <= 0 or self.ticks_per_rev <= 0 or self.slip_std < 0:
-            raise ValueError(
+            raise SimError(
                 f"OdometryConfig: rate_hz, ticks_per_rev > 0 and slip_std >= 0 expected, got "
                 f"{self.rate_hz}, {self.ticks_per_rev}, {self.slip_std}"
             )

@@ -60,3 +60,12 @@ def test_help_shows_the_defaults(capsys):
         parse_args(["--help"])
     out = capsys.readouterr().out
     assert "(default: 300.0)" in out and "(default: 0.5)" in out
+
+
+def test_a_bad_value_found_while_building_is_a_usage_error(tmp_path, capsys):
+    from behaviors.cli import main
+
+    assert main(["--set", "camera.profile=nope", "--out", str(tmp_path / "x"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("eventbot-mission: error:") and "unknown camera profile 'nope'" in err
+    assert not (tmp_path / "x").exists()
