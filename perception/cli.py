@@ -45,6 +45,12 @@ def _parser() -> argparse.ArgumentParser:
         metavar="ID,ID",
         help="refine only these markers' poses (the others keep their corner pose); default: all",
     )
+    d.add_argument(
+        "--board",
+        default=None,
+        metavar="BOARD.yaml",
+        help="a GridBoard/ChArUco board file: its dictionary, and its pose as one pose per frame (with --calib)",
+    )
     d.add_argument("--marker-size", type=float, default=None, help="side of the black square, metres")
     d.add_argument("--calib", default=None, help="OpenCV YAML/XML, ROS camera_info YAML or RPG calib.txt")
     d.add_argument("--out", required=True, help="output folder (replaced whole once the run is complete)")
@@ -76,6 +82,16 @@ def _parser() -> argparse.ArgumentParser:
         "--sequence", action="store_true", help="images are frames of one sequence (keep pose memory)"
     )
     d.add_argument("--no-annotate", action="store_true", help="write detections only, no annotated frames")
+
+    c = sub.add_parser(
+        "calibrate",
+        help="calibrate a camera from images of a ChArUco board; writes OpenCV's calibration YAML",
+    )
+    c.add_argument("inputs", nargs="+", metavar="IMAGES", help="images or folders of images of the board")
+    c.add_argument("--board", required=True, metavar="BOARD.yaml", help="the ChArUco board file")
+    c.add_argument(
+        "--out", required=True, metavar="camera.yaml", help="calibration to write (read by --calib)"
+    )
 
     g = sub.add_parser("generate", help="write a printable marker (PNG at a stated DPI and a true-size PDF)")
     g.add_argument("--dict", default="DICT_ARUCO_ORIGINAL", help="dictionary name, e.g. DICT_4X4_50")
@@ -139,6 +155,31 @@ def _target_ids(text: str | None) -> tuple[int, ...] | None:
         raise ArucoError(f"--target-ids {text[:80]!r}: expected comma-separated integers") from None
 
 
+def _calibrate(args: argparse.Namespace) -> int:
+    import cv2
+
+    from perception.aruco.board import calibrate_charuco, load_board, write_calibration
+    from perception.aruco.media import expand_inputs, is_video, read_image
+
+    spec = load_board(args.board)
+    files = [f for f in expand_inputs(args.inputs) if not is_video(f)]
+    images, names = [], []
+    for f in files:
+        if not f.exists():
+            print(f"eventbot-aruco: error: {f}: no such file or folder", file=sys.stderr)
+            continue
+        images.append(cv2.cvtColor(read_image(f, ignore_orientation=True), cv2.COLOR_BGR2GRAY))
+        names.append(str(f))
+    cal = calibrate_charuco(images, spec, names)
+    path = write_calibration(args.out, cal)
+    k = cal.camera
+    print(
+        f"{cal.images} of {len(files)} images, {cal.corners} corners: RMS {cal.rms_px:.3f} px, fx {k.fx:.1f} "
+        f"fy {k.fy:.1f} cx {k.cx:.1f} cy {k.cy:.1f}; wrote {path}"
+    )
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """The project's errors end in one line and exit 2, Ctrl-C 130, SIGTERM 143 (:func:`eventbot.cli.run`)."""
     args = _parser().parse_args(argv)
@@ -158,11 +199,23 @@ def _main(args: argparse.Namespace) -> int:
         )
         return 0
 
+    if args.command == "calibrate":
+        return _calibrate(args)
+
     from perception.aruco import ArucoConfig
     from perception.aruco.media import detect_media, no_pose_note
     from perception.camera import load_camera
 
     _check_detect(args)
+    board = None
+    if args.board:
+        from perception.aruco.board import load_board, make_board
+
+        spec = load_board(args.board)
+        board = make_board(spec)
+        args.dict = spec.dictionary
+        if args.marker_size is None:
+            args.marker_size = spec.marker_length
     config = ArucoConfig(
         dictionary=args.dict,
         marker_size=args.marker_size,
@@ -195,6 +248,7 @@ def _main(args: argparse.Namespace) -> int:
             annotate=not args.no_annotate,
             sequence=args.sequence,
             progress=True,
+            board=board,
         )
     for fail in s.failed:
         print(f"eventbot-aruco: error: {fail.error}", file=sys.stderr)

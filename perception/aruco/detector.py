@@ -34,7 +34,12 @@ from perception.aruco.corners import refine_corners_by_edges
 from perception.aruco.dictionaries import apriltag_family, generate_marker, get_dictionary, marker_bits
 from perception.aruco.errors import ArucoError
 from perception.aruco.geometry import quad_shape, rotation_angle_deg, square_object_points
-from perception.aruco.pattern_pose import pattern_edge_points, pattern_edges, refine_pose_by_pattern
+from perception.aruco.pattern_pose import (
+    edge_continuations,
+    pattern_edge_points,
+    pattern_edges,
+    refine_pose_by_pattern,
+)
 from perception.camera import CameraModel
 
 _PATTERN_MAX_TURN_DEG = 15.0  # a pattern refinement turning the IPPE rotation further than this is discarded
@@ -227,7 +232,7 @@ class ArucoDetector:
             square_object_points(config.marker_size) if config.marker_size is not None else None
         )
         self._previous: dict[int, tuple[float | None, np.ndarray]] = {}  # id -> (t, R_cam_marker)
-        self._pattern_edges: dict[int, np.ndarray] = {}  # id -> pattern_edges(...)
+        self._pattern_edges: dict[int, tuple] = {}  # id -> (pattern_edges(...), edge_continuations(...))
         self._white_grids: dict[int, np.ndarray] = {}  # id -> photometric.white_grid(...)
 
     @property
@@ -296,12 +301,13 @@ class ArucoDetector:
         When the 4-corner errors did not decide (choice not decisive), the other solution wins if its edge residual
         is below ``_PATTERN_DECISIVE_RATIO`` times the chosen one's (choice "pattern"), or below
         ``_PATTERN_TRACKED_RATIO`` times when the chosen one is the one consistent with this id's previous pose."""
-        edges = self._pattern_edges.get(det.id)
-        if edges is None:
+        cached = self._pattern_edges.get(det.id)
+        if cached is None:
             edges = pattern_edges(
                 self.config.dictionary, det.id, self.config.marker_size, self.config.marker_border_bits
             )
-            self._pattern_edges[det.id] = edges
+            cached = self._pattern_edges[det.id] = (edges, edge_continuations(edges))
+        edges, continuations = cached
         cands = [
             PoseSolution(det.rvec, det.tvec, det.T_cam_marker, det.reprojection_error),
             *det.alternatives,
@@ -329,6 +335,7 @@ class ArucoDetector:
             self.config.marker_size,
             self.config.pattern_min_cell_px,
             project=project,
+            continuations=continuations,
         )
         if found is None:
             return det

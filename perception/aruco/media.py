@@ -169,9 +169,17 @@ class _MediaRun:
     """One run of the detector over a list of files: counts, ids, the JSON lines and the annotated output."""
 
     def __init__(
-        self, config: ArucoConfig, camera: CameraModel | None, out: Path, annotate: bool, sequence: bool
+        self,
+        config: ArucoConfig,
+        camera: CameraModel | None,
+        out: Path,
+        annotate: bool,
+        sequence: bool,
+        board,
     ):
         self.det = ArucoDetector(config, camera)
+        self.board = board  # a cv2.aruco board whose pose is fitted per frame (with a camera), or None
+        self.board_poses = 0
         self.camera = camera
         self.note = no_pose_note(camera, config.marker_size)
         self.axis = 0.5 * config.marker_size if config.marker_size else None
@@ -193,6 +201,16 @@ class _MediaRun:
         for d in dets:
             self.ids.add(d.id)
             self.jf.write(json.dumps({"source": str(source), "frame": index, **d.to_dict()}) + "\n")
+        if self.board is not None and self.camera is not None:
+            from perception.aruco.board import board_pose
+
+            gray = frame if frame.ndim == 2 else cv2.cvtColor(frame[:, :, :3], cv2.COLOR_BGR2GRAY)
+            bp = board_pose(gray, self.board, self.camera, [d.corners for d in dets], [d.id for d in dets])
+            if bp is not None:
+                self.board_poses += 1
+                self.jf.write(
+                    json.dumps({"source": str(source), "frame": index, "board": bp.to_dict()}) + "\n"
+                )
         self.bar.update(1)
         return draw_detections(frame, dets, self.camera, self.axis, self.note) if self.annotate else frame
 
@@ -233,6 +251,7 @@ def detect_media(
     annotate: bool = True,
     sequence: bool = False,
     progress: bool = False,
+    board=None,
 ) -> DetectSummary:
     """Detect markers in images, folders and videos; write ``detections.jsonl``, ``summary.json`` and annotated
     frames (``annotated/<name>.png``, or ``annotated/<name>.mp4`` for a video) to ``out_dir``.
@@ -242,13 +261,17 @@ def detect_media(
     rotation (see :func:`read_image`).
 
     An input that cannot be read or does not fit the camera is skipped (a video that ends early keeps the
-    frames it had) and listed in ``failed`` and in ``summary.json``; the run goes on with the other inputs."""
+    frames it had) and listed in ``failed`` and in ``summary.json``; the run goes on with the other inputs.
+
+    With ``board`` (a ``cv2.aruco`` GridBoard or CharucoBoard, :func:`perception.aruco.board.make_board`) and a
+    camera, each frame where the board is seen adds a line ``{"source", "frame", "board": {T_cam_board, ...}}``:
+    the board's pose as one pose, fitted to all its visible corners."""
     from tqdm import tqdm
 
     files = expand_inputs(inputs)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    run = _MediaRun(config, camera, out, annotate, sequence)
+    run = _MediaRun(config, camera, out, annotate, sequence, board)
     failed: list[InputFailure] = []
     total = sum(_announced_frames(f) for f in files)
     run.bar = tqdm(total=total or None, disable=not progress, unit="frame", desc="aruco")
@@ -275,6 +298,7 @@ def detect_media(
         "ids": ids,
         "pose": pose,
         "note": run.note,
+        "board_poses": run.board_poses if board is not None else None,
     }
     (out / "summary.json").write_text(json.dumps(doc, indent=2) + "\n")
     return DetectSummary(out, len(files), run.frames, run.marked, run.detections, ids, pose, failed)

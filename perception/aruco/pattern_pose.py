@@ -66,11 +66,13 @@ def pattern_edge_points(
     min_cell_px: float = 2.5,
     max_per_cell: int = 6,
     project: Callable[[np.ndarray], np.ndarray] | None = None,
+    continuations: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """Sub-pixel points (N x 2 px) on the cell boundaries ``edges`` (:func:`pattern_edges`) and the index of the
     boundary of each, found along the boundaries' normals as ``project`` (marker-plane N x 2 metres -> N x 2 px, e.g.
     a pose through a distorting camera) predicts them, or, without it, the corners' homography; None when the cells
-    along the shortest side are narrower than ``min_cell_px`` or fewer than 12 points are found."""
+    along the shortest side are narrower than ``min_cell_px`` or fewer than 12 points are found. ``continuations``:
+    :func:`edge_continuations` of ``edges`` when the caller keeps them (computed here otherwise)."""
     c = np.asarray(corners, dtype=np.float64).reshape(4, 2)
     sides = np.linalg.norm(np.roll(c, -1, axis=0) - c, axis=1)
     cell_px = float(np.mean(sides)) / bits
@@ -92,7 +94,7 @@ def pattern_edge_points(
     # where the same edge continues in the next cell, sample up to the end
     m = int(np.clip(0.8 * cell_px, 2, max_per_cell))
     margin = float(np.clip(1.5 / cell_px, 0.25, 0.45))
-    cont = edge_continuations(edges)
+    cont = edge_continuations(edges) if continuations is None else continuations
     lo_f = np.where(cont[:, 0], 0.0, margin)
     hi_f = np.where(cont[:, 1], 1.0, 1.0 - margin)
     fr = lo_f[:, None] + (hi_f - lo_f)[:, None] * ((np.arange(m) + 0.5) / m)[None, :]  # S x m
@@ -181,7 +183,7 @@ def refine_pose_by_pattern(
         except np.linalg.LinAlgError:
             return None
         x = x + step_x
-        if np.abs(step_x[:3]).max() < 1e-6:
+        if np.abs(step_x[:3]).max() < 1e-5:  # 0.0006 deg: converged (3-4 iterations from IPPE)
             break
     r = residuals(x[None])[0]
     if not np.all(np.isfinite(x)):

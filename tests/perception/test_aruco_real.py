@@ -205,3 +205,74 @@ def test_a_calibration_full_of_nan_is_named(tmp_path):
     fs.release()
     with pytest.raises(ValueError, match=r"nan_camera.yml: .*(NaN|finite)"):
         load_camera(calib)
+
+
+def _board_file(tmp_path, e) -> Path:
+    b = e["board"]
+    lines = [f"dictionary: {e['dictionary']}", f"size: [{b['size'][0]}, {b['size'][1]}]"]
+    lines.append(f"marker_length: {b['marker_length']}")
+    if b["type"] == "CharucoBoard":
+        lines += ["type: charuco", f"square_length: {b['square_length']}"]
+        lines.append(f"legacy_pattern: {'true' if b.get('legacy_pattern') else 'false'}")
+    else:
+        lines += ["type: grid", f"marker_separation: {b['marker_separation']}"]
+    path = tmp_path / f"{b['type']}.yaml"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.mark.parametrize("name", ["cct_grid_145118.jpg", "cct_charuco_ios_065617780.jpg"])
+def test_cli_board_pose_is_the_recorded_one(tmp_path, name):
+    from perception.cli import main
+
+    e = entry(name)
+    board = _board_file(tmp_path, e)
+    out = tmp_path / "out"
+    args = ["detect", str(DATA / e["file"]), "--board", str(board), "--calib", str(DATA / e["calibration"])]
+    assert main([*args, "--out", str(out), "--no-annotate"]) == 0
+    lines = [json.loads(x) for x in (out / "detections.jsonl").read_text().splitlines()]
+    poses = [x["board"] for x in lines if "board" in x]
+    markers = [x for x in lines if "id" in x]
+    assert len(poses) == 1 and len(markers) == len(e["expected_ids"])
+    T = np.array(poses[0]["T_cam_board"])
+    rec = e["board_check"]
+    assert rotation_angle_deg(T[:3, :3], cv2.Rodrigues(np.array(rec["board_pose_rvec"]))[0]) < 0.5
+    assert np.linalg.norm(T[:3, 3] - rec["board_pose_tvec_m"]) < 0.005 * np.linalg.norm(
+        rec["board_pose_tvec_m"]
+    )
+
+
+def test_cli_calibrate_on_the_charuco_photos(tmp_path, capsys):
+    from perception.cli import main
+
+    e = [entry("cct_charuco_ios_065551594.jpg"), entry("cct_charuco_ios_065617780.jpg")]
+    board = _board_file(tmp_path, e[0])
+    out = tmp_path / "camera.yaml"
+    assert (
+        main(["calibrate", *[str(DATA / x["file"]) for x in e], "--board", str(board), "--out", str(out)])
+        == 0
+    )
+    fs = cv2.FileStorage(str(out), cv2.FILE_STORAGE_READ)
+    rms = fs.getNode("avg_reprojection_error").real()
+    fs.release()
+    rec = cv2.FileStorage(str(DATA / e[0]["calibration"]), cv2.FILE_STORAGE_READ)
+    recorded = rec.getNode("avg_reprojection_error").real()
+    rec.release()
+    assert 0 < rms <= 2 * recorded
+    cam = load_camera(out)  # what --calib reads
+    assert cam.size == (1024, 768) and abs(cam.fx - 790.7) < 40
+    assert "2 of 2 images" in capsys.readouterr().out
+
+
+def test_a_bad_board_file_is_named(tmp_path):
+    from perception.aruco.board import load_board
+
+    bad = tmp_path / "board.yaml"
+    bad.write_text("type: charuco\ndictionary: DICT_4X4_100\nsize: [9, 7]\nmarker_length: 0.02\n")
+    with pytest.raises(ArucoError, match="board.yaml: square_length: missing"):
+        load_board(bad)
+    bad.write_text(
+        "type: grid\ndictionary: DICT_4X4_50\nsize: [9, 7]\nmarker_length: 0.02\nmarker_separation: 0.01\n"
+    )
+    with pytest.raises(ArucoError, match="63 markers from id 0 do not fit in DICT_4X4_50"):
+        load_board(bad)
