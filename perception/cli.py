@@ -10,11 +10,7 @@ from eventbot.cli import add_version, run
 from perception.aruco.errors import ArucoError
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="eventbot-aruco", description=__doc__)
-    add_version(p)
-    sub = p.add_subparsers(dest="command", required=True)
-
+def _add_detect(sub) -> None:
     d = sub.add_parser(
         "detect", help="detect markers (and their poses, with a calibration) in images or videos"
     )
@@ -82,6 +78,14 @@ def _parser() -> argparse.ArgumentParser:
         "--sequence", action="store_true", help="images are frames of one sequence (keep pose memory)"
     )
     d.add_argument("--no-annotate", action="store_true", help="write detections only, no annotated frames")
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="eventbot-aruco", description=__doc__)
+    add_version(p)
+    sub = p.add_subparsers(dest="command", required=True)
+
+    _add_detect(sub)
 
     c = sub.add_parser(
         "calibrate",
