@@ -10,6 +10,11 @@ Pixel-to-pixel threshold mismatch is drawn once per pixel (v2e, Hu et al., CVPRW
 v2e does, as a slow drift of the reference, written here as a ramp ``leak_rate * C+ * t`` added to ``L`` (so they get
 interpolated timestamps like any other event); shot noise is a Poisson process of events of random polarity.
 
+Two effects of real sensors are options (off by default): hot pixels (``hot_pixel_fraction`` of the pixels, drawn
+once, fire Poisson events of random polarity at ``hot_pixel_rate``) and lamp flicker (the lit pixels, the top
+``flicker_fraction`` of the rows, see ``I (1 + a sin(2 pi f t))``, taken as ``log(1 + a sin)`` added to ``L`` and
+sampled 32 times per period, so a flickering lamp needs no faster frame rate).
+
 The timestamps only mean something if the scene moves by about a pixel or less between samples:
 :func:`plan_sample_times` picks sample times from a known apparent-motion function, and :func:`check_motion` checks
 given image-point displacements.
@@ -45,16 +50,38 @@ class EventCameraConfig:
     shot_noise_rate: float = 0.001  # Hz per pixel, ON+OFF: v2e --shot_noise_rate_hz default 0.001
     leak_rate: float = 0.01  # Hz per pixel (ON events): v2e --leak_rate_hz default 0.01
     log_eps: float = 0.001  # eps of log(eps + I), I in [0, 1]: ESIM log_eps default 0.001
+    # real-sensor effects (none by default, as v2e and ESIM): hot pixels fire at a high rate whatever the scene, a
+    # random polarity each; a mains-powered lamp modulates the light at twice the mains frequency
+    hot_pixel_fraction: float = 0.0  # share of the pixels that are hot (drawn once)
+    hot_pixel_rate: float = 500.0  # Hz: Poisson event rate of a hot pixel
+    flicker_hz: float = 0.0  # lamp flicker frequency (100 Hz on 50 Hz mains, 120 Hz on 60 Hz); 0: none
+    flicker_amplitude: float = 0.3  # the lit pixels see I (1 + a sin(2 pi f t)), added as log(1 + a sin) to L
+    flicker_fraction: float = 1.0  # share of the rows, from the top, lit by the lamp (ceiling lamps in view)
 
     def __post_init__(self) -> None:
         for name in ("c_pos", "c_neg", "min_threshold", "log_eps"):
             v = getattr(self, name)
             if not np.isfinite(v) or v <= 0:
                 raise EventCameraError(f"EventCameraConfig.{name} must be a positive number, got {v!r}")
-        for name in ("sigma", "refractory_period", "shot_noise_rate", "leak_rate"):
+        for name in (
+            "sigma",
+            "refractory_period",
+            "shot_noise_rate",
+            "leak_rate",
+            "hot_pixel_rate",
+            "flicker_hz",
+        ):
             v = getattr(self, name)
             if not np.isfinite(v) or v < 0:
                 raise EventCameraError(f"EventCameraConfig.{name} must be >= 0, got {v!r}")
+        for name in ("hot_pixel_fraction", "flicker_fraction"):
+            v = getattr(self, name)
+            if not 0 <= v <= 1:
+                raise EventCameraError(f"EventCameraConfig.{name} must be in [0, 1], got {v!r}")
+        if not 0 <= self.flicker_amplitude < 1:
+            raise EventCameraError(
+                f"EventCameraConfig.flicker_amplitude must be in [0, 1), got {self.flicker_amplitude!r}"
+            )
 
 
 # A clean camera (no mismatch, no refractory period, no noise): for tests with known answers.
@@ -122,6 +149,17 @@ class EventCamera:
         self.c_pos = self._thresholds(c.c_pos, shape)
         self.c_neg = self._thresholds(c.c_neg, shape)
         self._leak_phase = self.rng.uniform(0.0, 1.0, shape) if c.leak_rate > 0 else None
+        n_pix = self.width * self.height
+        k_hot = int(round(c.hot_pixel_fraction * n_pix))
+        #: flat indices (y * width + x) of the hot pixels, and the H x W mask of the pixels lit by a flickering lamp
+        self.hot_pixels = (
+            np.sort(self.rng.choice(n_pix, k_hot, replace=False)) if k_hot else np.zeros(0, np.int64)
+        )
+        self.flicker_mask = np.zeros(shape, bool)
+        if c.flicker_hz > 0 and c.flicker_amplitude > 0:
+            self.flicker_mask[: int(round(c.flicker_fraction * self.height))] = (
+                True  # a lamp lights the top rows
+            )
         self._ref: np.ndarray | None = None
         self._last_L: np.ndarray | None = None
         self._last_t = -np.inf
@@ -160,7 +198,14 @@ class EventCamera:
         L = np.log(self.config.log_eps + intensity)
         if self.config.leak_rate > 0:
             L += self.c_pos * (self.config.leak_rate * t)
-        return L
+        return L + self._flicker(t)
+
+    def _flicker(self, t: float) -> np.ndarray | float:
+        """The lamp's term of L at time t: log(1 + a sin(2 pi f t)) on the lit pixels."""
+        c = self.config
+        if not self.flicker_mask.any():
+            return 0.0
+        return self.flicker_mask * np.log1p(c.flicker_amplitude * np.sin(2 * np.pi * c.flicker_hz * t))
 
     def reset(self, t: float, image: np.ndarray) -> None:
         """Set the reference levels to this frame (no events)."""
@@ -186,38 +231,60 @@ class EventCamera:
                 f"EventCamera.feed: frames out of order: t={t:.9f} s is not after the previous frame at {self._last_t:.9f} s"
             )
         L = self.log_intensity(image, t)
-        a = self._last_L
         c = self.config
-        cmin = np.minimum(self.c_pos, self.c_neg)
-        bound = int(np.sum(np.floor(np.abs(L - a) / cmin) + (np.abs(L - a) >= 1e-9)))
-        xs = np.empty(bound, np.int64)
-        ys = np.empty(bound, np.int64)
-        ts = np.empty(bound, np.float64)
-        ps = np.empty(bound, np.int64)
-        n = _crossings(
-            a,
-            L,
-            self._ref,
-            self.c_pos,
-            self.c_neg,
-            self._last_event_t,
-            self._last_t,
-            t,
-            c.refractory_period,
-            xs,
-            ys,
-            ts,
-            ps,
-        )
-        xs, ys, ts, ps = xs[:n], ys[:n], ts[:n], ps[:n]
+        xs, ys, ts, ps = self._events_between(self._last_L, L, self._last_t, t)
         if c.shot_noise_rate > 0:
             xs, ys, ts, ps = self._add_shot_noise(xs, ys, ts, ps, self._last_t, t)
+        if self.hot_pixels.size:
+            xs, ys, ts, ps = self._add_hot_pixels(xs, ys, ts, ps, self._last_t, t)
         order = np.argsort(ts, kind="stable")
         ev = np.empty(ts.size, dtype=EVENT_DTYPE)
         ev["x"], ev["y"], ev["t"], ev["p"] = xs[order], ys[order], ts[order], ps[order]
         self._last_L = L
         self._last_t = t
         return ev
+
+    def _crossings_once(self, a: np.ndarray, b: np.ndarray, t0: float, t1: float):
+        cmin = np.minimum(self.c_pos, self.c_neg)
+        bound = int(np.sum(np.floor(np.abs(b - a) / cmin) + (np.abs(b - a) >= 1e-9)))
+        xs, ys, ps = (np.empty(bound, np.int64) for _ in range(3))
+        ts = np.empty(bound, np.float64)
+        n = _crossings(
+            a, b, self._ref, self.c_pos, self.c_neg, self._last_event_t, t0, t1,
+            self.config.refractory_period, xs, ys, ts, ps,
+        )  # fmt: skip
+        return xs[:n], ys[:n], ts[:n], ps[:n]
+
+    def _events_between(self, a: np.ndarray, b: np.ndarray, t0: float, t1: float):
+        """Threshold crossings between the samples; with a flickering lamp, in sub-steps of 1/32 of its period
+        (the scene linear in between, the lamp's term exact at each sub-step)."""
+        c = self.config
+        if not self.flicker_mask.any():
+            return self._crossings_once(a, b, t0, t1)
+        a_scene, b_scene = a - self._flicker(t0), b - self._flicker(t1)
+        k = max(int(np.ceil((t1 - t0) * c.flicker_hz * 32)), 1)
+        times = np.linspace(t0, t1, k + 1)
+        parts, prev = [], a
+        for i in range(k):
+            s = times[i + 1]
+            nxt = (
+                b if i == k - 1 else a_scene + (b_scene - a_scene) * ((s - t0) / (t1 - t0)) + self._flicker(s)
+            )
+            parts.append(self._crossings_once(prev, nxt, times[i], s))
+            prev = nxt
+        return (np.concatenate([p[j] for p in parts]) for j in range(4))
+
+    def _add_hot_pixels(self, xs, ys, ts, ps, t0: float, t1: float):
+        counts = self.rng.poisson(self.config.hot_pixel_rate * (t1 - t0), self.hot_pixels.size)
+        idx = np.repeat(self.hot_pixels, counts)
+        k = idx.size
+        if k == 0:
+            return xs, ys, ts, ps
+        nt = self.rng.uniform(t0, t1, k)
+        npol = self.rng.choice(np.array([-1, 1]), k)
+        return (
+            np.concatenate(v) for v in ((xs, idx % self.width), (ys, idx // self.width), (ts, nt), (ps, npol))
+        )
 
     def _add_shot_noise(self, xs, ys, ts, ps, t0: float, t1: float):
         k = int(self.rng.poisson(self.config.shot_noise_rate * self.width * self.height * (t1 - t0)))

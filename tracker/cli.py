@@ -41,7 +41,28 @@ def build_parser() -> argparse.ArgumentParser:
         "(events.txt, images.txt, calib.txt). `eventbot-track eval TRACKS --gt GT --out FILE.json` scores tracks.",
     )
     add_version(p)
-    p.add_argument("dataset", type=Path, help="dataset folder (events.txt, images.txt + images/, calib.txt)")
+    p.add_argument(
+        "dataset",
+        type=Path,
+        help="dataset folder (events.txt, images.txt + images/) or a recording: .aedat4, .raw (EVT 3.0/2.0), .dat, "
+        ".h5/.hdf5, a ROS 2 bag (folder, .db3, .mcap), .npy/.npz",
+    )
+    p.add_argument(
+        "--format", default=None, help="format of DATASET when its extension does not say (e.g. evt2)"
+    )
+    p.add_argument(
+        "--init-from",
+        choices=("aps", "events"),
+        default=None,
+        help="(re)initialise features on the intensity frames (aps) or on frames built from the events, for "
+        "sensors without frames (init.source; options init.*, docs/tracker.md)",
+    )
+    p.add_argument(
+        "--filter",
+        default=None,
+        metavar="LIST",
+        help="real-sensor filters before tracking, a comma list of hot-pixels, flicker (filters.*)",
+    )
     p.add_argument(
         "--out", type=Path, required=True, help="output folder (tracks.txt, summary.json, config.json)"
     )
@@ -89,6 +110,12 @@ def _track(args: argparse.Namespace) -> int:
     from tracker.run import run_tracking
 
     overrides = {k[4:]: v for k, v in vars(args).items() if k.startswith("cfg:") and v is not None}
+    if args.init_from:
+        overrides["init.source"] = args.init_from
+    if args.filter:
+        from tracker.filters import parse_filter_list
+
+        overrides.update(parse_filter_list(args.filter))
     overrides.update(parse_set(args.set))
     cfg = build_config(args.preset, args.config, overrides)
     summary = run_tracking(
@@ -102,9 +129,21 @@ def _track(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         preset_name=args.preset or "",
         overwrite=args.overwrite,
+        fmt=args.format,
     )
     print(
-        json.dumps({k: summary[k] for k in ("tracks", "features", "reinitialisations", "events_per_second")})
+        json.dumps(
+            {
+                k: summary[k]
+                for k in (
+                    "tracks",
+                    "features",
+                    "reinitialisations",
+                    "mean_track_length_s",
+                    "events_per_second",
+                )
+            }
+        )
     )
     return 0
 

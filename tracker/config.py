@@ -14,7 +14,6 @@ from pathlib import Path
 from typing import Any, Literal
 
 from eventbot import configs
-from eventbot.errors import quote
 
 # the config machinery (files, --set, coercion) is the project's one, shared with the mission's config
 ConfigError = configs.ConfigError
@@ -34,7 +33,7 @@ class BinningConfig:
 
     def __post_init__(self) -> None:
         if self.mode not in ("count", "duration"):
-            raise ConfigError(f"binning.mode must be 'count' or 'duration', got {quote(self.mode)}")
+            raise ConfigError(f"binning.mode must be 'count' or 'duration', got {self.mode!r}")
         if self.events_per_bin < 1:
             raise ConfigError(f"binning.events_per_bin must be >= 1, got {self.events_per_bin}")
         # event cameras stamp events in microseconds: a shorter bin holds at most one timestamp, and a run of them
@@ -45,7 +44,7 @@ class BinningConfig:
                 f"cameras), got {self.duration}"
             )
         if self.timestamp not in ("mid", "end"):
-            raise ConfigError(f"binning.timestamp must be 'mid' or 'end', got {quote(self.timestamp)}")
+            raise ConfigError(f"binning.timestamp must be 'mid' or 'end', got {self.timestamp!r}")
 
 
 @dataclass(frozen=True)
@@ -125,7 +124,7 @@ class IcpConfig:
                 f"icp.max_correspondence_distance must be > 0, got {self.max_correspondence_distance}"
             )
         if self.transform not in ("rigid", "translation"):
-            raise ConfigError(f"icp.transform must be 'rigid' or 'translation', got {quote(self.transform)}")
+            raise ConfigError(f"icp.transform must be 'rigid' or 'translation', got {self.transform!r}")
 
 
 @dataclass(frozen=True)
@@ -144,7 +143,7 @@ class ReinitConfig:
         if self.min_features < 1:
             raise ConfigError(f"reinit.min_features must be >= 1, got {self.min_features}")
         if self.frame not in ("closest", "next"):
-            raise ConfigError(f"reinit.frame must be 'closest' or 'next', got {quote(self.frame)}")
+            raise ConfigError(f"reinit.frame must be 'closest' or 'next', got {self.frame!r}")
 
 
 @dataclass(frozen=True)
@@ -158,7 +157,7 @@ class TrackerConfig:
 
     def __post_init__(self) -> None:
         if self.backend not in ("open3d", "numpy", "fast"):
-            raise ConfigError(f"backend must be 'open3d', 'numpy' or 'fast', got {quote(self.backend)}")
+            raise ConfigError(f"backend must be 'open3d', 'numpy' or 'fast', got {self.backend!r}")
         if self.backend == "open3d" and self.icp.transform != "rigid":
             raise ConfigError(
                 "icp.transform='translation' needs backend 'numpy' or 'fast' (open3d estimates rigid)"
@@ -191,7 +190,7 @@ PRESETS = {"paper": _paper, "default": _default}
 
 def preset(name: str) -> TrackerConfig:
     if name not in PRESETS:
-        raise ConfigError(f"unknown tracker preset {quote(name)}; expected one of {sorted(PRESETS)}")
+        raise ConfigError(f"unknown tracker preset {name!r}; expected one of {sorted(PRESETS)}")
     return PRESETS[name]()
 
 

@@ -200,7 +200,9 @@ class Tracker:
                     f"intensity frame {where} is {image.shape[1]}x{image.shape[0]}, expected the sensor's "
                     f"{self.sensor_size[0]}x{self.sensor_size[1]}"
                 )
-            det = detect_features(image, cfg.detection, cfg.tracking.border_margin)
+            # a frame built from events detects on its own events (tracker.event_frames); others as §3.2
+            detect = getattr(self._pending, "detect", None) or detect_features
+            det = detect(image, cfg.detection, cfg.tracking.border_margin)
             self.stats.seconds["detection"] += time.perf_counter() - t0
             if len(det.corners) >= cfg.reinit.min_features:
                 self._adopt(det.corners, det.models, self._pending.t)
@@ -301,16 +303,18 @@ def track_events(
 
 
 def track_dataset(dataset, config: TrackerConfig, *, progress=None, chunk: int = 200_000) -> TrackResult:
-    """Track features through a :class:`tracker.io.Dataset`."""
-    if not dataset.frames:
-        raise TrackerError(
-            f"{dataset.root}: the tracker needs intensity frames (images.txt) to detect features"
-        )
-    return track_events(
-        dataset.events,
-        ListFrameSource(dataset.frames),
+    """Track features through a :class:`tracker.io.Dataset`: its events after ``config.filters``, initialised on its
+    intensity frames or (``init.source: events``) on frames built from the events (:mod:`tracker.sources`)."""
+    from tracker.sources import tracking_inputs
+
+    inputs = tracking_inputs(dataset, config)
+    result = track_events(
+        inputs.events,
+        ListFrameSource(inputs.frames),
         dataset.sensor_size,
         config,
         chunk=chunk,
         progress=progress,
     )
+    result.stats.update(inputs.stats)
+    return result

@@ -31,6 +31,7 @@ def run_tracking(
     progress: bool = True,
     preset_name: str = "",
     overwrite: bool = False,
+    fmt: str | None = None,
 ) -> dict:
     """Track ``dataset_dir`` into ``out_dir``; returns the summary (also written as summary.json).
 
@@ -38,13 +39,28 @@ def run_tracking(
     command is refused unless ``overwrite`` (:class:`eventbot.run_folder.RunFolderError`)."""
     with RunFolder(out_dir, command="eventbot-track", overwrite=overwrite, inputs=[dataset_dir]) as run:
         return _track_into(
-            run.path, dataset_dir, cfg, plots, sort_events, t_range, cache, progress, preset_name
+            run.path, dataset_dir, cfg, plots, sort_events, t_range, cache, progress, preset_name, fmt
         )
 
 
-def _track_into(out_dir, dataset_dir, cfg, plots, sort_events, t_range, cache, progress, preset_name) -> dict:
+def _mean_track_length(tracks: np.ndarray) -> float:
+    """Mean time span of the tracks [s] (0 without tracks)."""
+    if not len(tracks):
+        return 0.0
+    ids, inv = np.unique(tracks[:, 0], return_inverse=True)
+    t_min = np.full(len(ids), np.inf)
+    t_max = np.full(len(ids), -np.inf)
+    np.minimum.at(t_min, inv, tracks[:, 1])
+    np.maximum.at(t_max, inv, tracks[:, 1])
+    return float(np.mean(t_max - t_min))
+
+
+def _track_into(
+    out_dir, dataset_dir, cfg, plots, sort_events, t_range, cache, progress, preset_name, fmt
+) -> dict:
     t_load = time.perf_counter()
-    ds = read_dataset(dataset_dir, sort_events=sort_events, cache=cache)
+    # any recording format (tracker.formats); the tracker does not use a calibration, so none is required
+    ds = read_dataset(dataset_dir, sort_events=sort_events, cache=cache, require_calib=False, format=fmt)
     load_s = time.perf_counter() - t_load
     t0, t1 = t_range
     if t0 is not None or t1 is not None:
@@ -83,6 +99,8 @@ def _track_into(out_dir, dataset_dir, cfg, plots, sort_events, t_range, cache, p
         "load_seconds": round(load_s, 4),
         "tracks": n_ids,
         "track_rows": int(len(result.tracks)),
+        "mean_track_length_s": _mean_track_length(result.tracks),
+        "format": ds.format,
         "features": result.stats["features_total"],
         "reinitialisations": result.stats["reinitialisations"],
         "warnings": [] if len(result.tracks) else ["no feature was tracked (no usable intensity frame?)"],

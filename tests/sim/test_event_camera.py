@@ -214,3 +214,58 @@ def test_several_crossings_in_one_interval_are_spread_linearly():
     assert px.size == int(np.floor((l1 - l0) / 0.2))
     np.testing.assert_allclose(px["t"], 0.01 * (np.arange(1, px.size + 1) * 0.2) / (l1 - l0))
     assert np.all(np.diff(ev["t"]) >= 0)
+
+
+# ------------------------------------------------------------------------------- real-sensor effects (known answers)
+
+
+def test_flicker_gives_the_predicted_events_per_cycle_on_the_lit_pixels_only():
+    from dataclasses import replace
+
+    a, hz, c = 0.5, 100.0, IDEAL.c_pos
+    cfg = replace(IDEAL, flicker_hz=hz, flicker_amplitude=a, flicker_fraction=0.5)
+    cam = EventCamera(W, H, cfg, rng=np.random.default_rng(3))
+    assert cam.flicker_mask.sum() == W * H // 2 and cam.flicker_mask[: H // 2].all()
+    n_cycles = 20
+    times = np.linspace(0.0, n_cycles / hz, 41)  # 2 frames a cycle: the lamp is sampled inside the camera
+    ev = run(cam, times, lambda t: np.full((H, W), 0.5))
+    lit = cam.flicker_mask[ev["y"], ev["x"]]
+    assert lit.all()  # a static scene: only the lamp makes events
+    # L swings between lo = log(1 - a) and hi = log(1 + a); the reference moves on the grid k C (it starts at 0), so
+    # the first rise (0 -> hi) gives floor(hi / C) ON events and every later one (lo -> hi) floor(hi/C) - ceil(lo/C)
+    lo, hi = np.log1p(-a) / c, np.log1p(a) / c
+    expected = np.floor(hi) + (n_cycles - 1) * (
+        np.floor(hi) - np.ceil(lo)
+    )  # up to the last maximum, 192.5 ms
+    early = ev[(ev["p"] > 0) & (ev["t"] < (n_cycles - 0.5) / hz)]
+    on = np.zeros((H, W), int)
+    np.add.at(on, (early["y"], early["x"]), 1)
+    assert expected == 97 and np.all(on[cam.flicker_mask] == expected)
+    # the events are locked to the lamp's phase: strong 100 Hz coherence, none at 120 Hz
+    coh = lambda f: abs(np.exp(2j * np.pi * f * ev["t"][ev["p"] > 0]).mean())  # noqa: E731
+    assert coh(100.0) > 0.5 and coh(120.0) < 0.1
+
+
+def test_hot_pixels_fire_at_their_rate_and_nowhere_else():
+    from dataclasses import replace
+
+    cfg = replace(IDEAL, hot_pixel_fraction=0.01, hot_pixel_rate=1000.0)
+    cam = EventCamera(W, H, cfg, rng=np.random.default_rng(4))
+    k = cam.hot_pixels.size
+    assert k == round(0.01 * W * H)
+    times = np.linspace(0.0, 0.5, 51)
+    ev = run(cam, times, lambda t: np.full((H, W), 0.5))
+    idx = ev["y"].astype(int) * W + ev["x"]
+    assert set(np.unique(idx)) == set(cam.hot_pixels.tolist())
+    mean = 1000.0 * 0.5 * k
+    assert abs(ev.size - mean) < 5 * np.sqrt(mean)
+    assert abs((ev["p"] > 0).mean() - 0.5) < 0.05
+
+
+def test_the_effects_are_off_by_default_and_keep_the_random_stream():
+    cam_a = EventCamera(W, H, EventCameraConfig(), rng=np.random.default_rng(9))
+    assert cam_a.hot_pixels.size == 0 and not cam_a.flicker_mask.any()
+    with pytest.raises(EventCameraError, match="flicker_amplitude"):
+        EventCameraConfig(flicker_hz=100, flicker_amplitude=1.0)
+    with pytest.raises(EventCameraError, match="hot_pixel_fraction"):
+        EventCameraConfig(hot_pixel_fraction=1.5)

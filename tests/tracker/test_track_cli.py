@@ -81,7 +81,7 @@ def test_failed_run_leaves_the_earlier_result_untouched(tmp_path, capsys):
     out = tmp_path / "run"
     assert main([str(ds), "--out", str(out), "--quiet"]) == 0
     before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
-    (ds / "calib.txt").unlink()
+    (ds / "events.txt").write_text("0.1 1 2 1\nnot an event\n")
     assert main([str(ds), "--out", str(out), "--quiet", "--binning.events-per-bin", "3000"]) == 2
     after = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
     assert after == before

@@ -67,7 +67,7 @@ def test_a_plots_run_stopped_while_drawing_keeps_the_earlier_result(
 
 def test_a_failed_run_creates_no_out_folder(tmp_path, capsys):
     ds = _dataset(tmp_path)
-    (ds / "calib.txt").unlink()
+    (ds / "events.txt").write_text("0.1 1 2 1\nnot an event\n")
     assert main([str(ds), "--out", str(tmp_path / "new" / "run"), "--quiet"]) == 2
     assert not (tmp_path / "new").exists()
 

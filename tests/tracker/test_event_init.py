@@ -1,0 +1,116 @@
+"""Tracking without intensity frames: frames built from events (known answers), the tracker initialised on them,
+and eventbot-track on each recording format (the real DAVIS346 .aedat4, EVT 3.0, HDF5, a ROS 2 bag)."""
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tracker.cli import main
+from tracker.config import ConfigError, InitConfig, build_config, preset
+from tracker.errors import TrackerError
+from tracker.event_frames import accumulate_image, event_frames, time_surface_image
+from tracker.events import make_events
+from tracker.formats import Recording, write_recording
+from tracker.io import Dataset, load_events
+from tracker.pipeline import track_dataset
+
+REAL = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "events_real"
+needs_real = pytest.mark.skipif(
+    not (REAL / "expected.json").is_file(), reason="needs ../shared/data/events_real"
+)
+
+
+def test_accumulate_and_time_surface_images_have_known_values():
+    ev = make_events([1, 1, 2, 3], [0, 0, 1, 2], [0.0, 0.1, 0.2, 0.3], [1, -1, 1, 1])
+    acc = accumulate_image(ev, (4, 3))
+    one = round(255 / np.percentile([2, 1, 1], 99))  # counts over the 99th percentile of the active pixels
+    assert acc[0, 1] == 255 and acc[1, 2] == acc[2, 3] == one == 129 and acc[2, 0] == 0
+    ts = time_surface_image(ev, (4, 3), t=0.3, tau=0.1)
+    np.testing.assert_allclose(ts[[0, 1, 2], [1, 2, 3]], np.round(255 * np.exp(-np.array([2.0, 1.0, 0.0]))))
+    assert ts[0, 0] == 0
+
+
+def test_event_frames_are_causal_and_periodic():
+    t = np.linspace(0, 1, 10_001)
+    ev = make_events(np.zeros_like(t, int), np.zeros_like(t, int), t, np.ones_like(t))
+    cfg = InitConfig(source="events", window_events=0, window=0.05, period=0.1)
+    fr = event_frames(ev, (2, 2), cfg)
+    np.testing.assert_allclose([f.t for f in fr], 0.05 + 0.1 * np.arange(10))
+    w = fr[3].window()
+    assert w["t"].max() < fr[3].t and w["t"].min() >= fr[3].t - 0.05
+    cfg = replace(cfg, window_events=100)
+    fr = event_frames(ev, (2, 2), cfg)
+    assert fr[0].window().size == 100 and all(f.window().size == 100 for f in fr[1:])
+
+
+def test_init_config_is_checked():
+    with pytest.raises(ConfigError, match="init.source"):
+        InitConfig(source="frames")
+    with pytest.raises(ConfigError, match="init.window"):
+        InitConfig(window=1e-9)
+    assert build_config(None, None, {"init.source": "events"}).init.source == "events"
+    assert preset("default").init.source == "aps"  # unchanged default: the paper's APS initialisation
+
+
+def _frameless(rects):
+    ev, frames, shift = rects
+    return Dataset(Path("rects"), ev, [], None, (240, 180)), frames, shift
+
+
+def test_the_tracker_runs_on_events_alone_and_follows_the_motion(rects_40_20):
+    ds, _, shift = _frameless(rects_40_20)
+    with pytest.raises(TrackerError, match="--init-from events"):
+        track_dataset(ds, preset("default"))
+    cfg = build_config(None, None, {"init.source": "events"})
+    res = track_dataset(ds, cfg)
+    assert res.stats["init_source"] == "events" and res.stats["features_total"] >= 4
+    # each track moves with the rectangles: (40, 20) px/s
+    errs = []
+    for i in np.unique(res.tracks[:, 0]):
+        tr = res.tracks[res.tracks[:, 0] == i]
+        if tr[-1, 1] - tr[0, 1] < 0.1:
+            continue
+        moved = tr[-1, 2:] - tr[0, 2:]
+        true = np.asarray(shift(tr[-1, 1])) - np.asarray(shift(tr[0, 1]))
+        errs.append(np.hypot(*(moved - true)))
+    assert len(errs) >= 3 and np.median(errs) < 1.0
+
+
+def _run(args, capsys):
+    rc = main([*args, "--quiet"])
+    out = capsys.readouterr()
+    return rc, (json.loads(out.out.strip().splitlines()[-1]) if rc == 0 else out.err)
+
+
+@needs_real
+def test_eventbot_track_on_the_davis346_aedat4_with_its_frames(tmp_path, capsys):
+    rc, s = _run([str(REAL / "davis346_aestream" / "davis.aedat4"), "--out", str(tmp_path / "r")], capsys)
+    assert rc == 0 and s["features"] > 10 and s["tracks"] > 10
+    summary = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert (
+        summary["format"] == "aedat4" and summary["events"] == 117667 and summary["sensor_size"] == [346, 260]
+    )
+    rc, s2 = _run(
+        [str(REAL / "davis346_aestream"), "--out", str(tmp_path / "f"), "--filter", "hot-pixels,flicker"],
+        capsys,
+    )
+    filt = json.loads((tmp_path / "f" / "summary.json").read_text())["stats"]["filters"]
+    assert rc == 0 and filt["removed"]["flicker"] > 0.5 * 117667 and filt["flicker_hz"] == 100.0
+
+
+@needs_real
+@pytest.mark.parametrize("name", ["rec.raw", "rec.h5", "bag"])
+def test_eventbot_track_on_prophesee_events_in_each_format(tmp_path, capsys, name):
+    ev, _ = load_events(REAL / "prophesee_imx636_hd_ros_event_camera" / "events.txt", cache=False)
+    ev = ev[ev["t"] < 0.4]
+    rec = Recording(ev, (1280, 720))
+    path = write_recording(tmp_path / name, rec, "rosbag" if name == "bag" else None)
+    rc, err = _run([str(path), "--out", str(tmp_path / "no")], capsys)
+    assert rc == 2 and "--init-from events" in err
+    rc, s = _run([str(path), "--out", str(tmp_path / "r"), "--init-from", "events"], capsys)
+    assert rc == 0 and s["features"] > 10 and s["mean_track_length_s"] > 0
+    summary = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert summary["events"] == ev.size and summary["sensor_size"] == [1280, 720]
