@@ -324,7 +324,10 @@ def timing(root: Path, entries: list[dict], repeats: int) -> dict:
     img = cv2.imread(str(root / e["file"]))
     cam, size, d = calibration(root / e["calibration"]), e["marker_length_m"], e["dictionary"]
     full = ArucoDetector(ArucoConfig(dictionary=d, marker_size=size), cam)
-    target = ArucoDetector(ArucoConfig(dictionary=d, marker_size=size, pose_ids=(e["expected_ids"][0],)), cam)
+    target_id = (e["expected_ids"][0],)
+    target = ArucoDetector(ArucoConfig(dictionary=d, marker_size=size, pose_ids=target_id), cam)
+    cfg = ArucoConfig(dictionary=d, marker_size=size, pose_ids=target_id, backend="opencv")
+    target_ocv_quads = ArucoDetector(cfg, cam)
     ocv_det = cv2.aruco.ArucoDetector(get_dictionary(d))
     h = size / 2
     obj = np.array([[-h, h, 0], [h, h, 0], [h, -h, 0], [-h, -h, 0]], dtype=np.float64)
@@ -346,6 +349,7 @@ def timing(root: Path, entries: list[dict], repeats: int) -> dict:
         "markers": len(e["expected_ids"]),
         "ours_all_refined_ms": cpu_ms(run(full), repeats),
         "ours_target_refined_ms": cpu_ms(run(target), repeats),
+        "ours_opencv_quads_target_refined_ms": cpu_ms(run(target_ocv_quads), repeats),
         "ocv_ms": cpu_ms(ocv, repeats),
     }
 
@@ -406,11 +410,13 @@ def report(ids: dict, poses: dict, arm: dict, t: dict) -> dict:
             f"== robot arm: |marker rotation - arm rotation| deg ({arm['pairs']} pair): ours {arm['ours']:.3f}, "
             f"OpenCV best {arm['ocv']:.3f}, ratio {ratio(arm['ours'], arm['ocv'])}"
         )
-    print(
-        f"== time, {t['image']} ({t['markers']} markers, CPU ms/frame): ours all refined {t['ours_all_refined_ms']:.1f}, "
-        f"ours one target refined {t['ours_target_refined_ms']:.1f}, OpenCV + IPPE {t['ocv_ms']:.1f} "
-        f"(ratios {ratio(t['ours_all_refined_ms'], t['ocv_ms'])}, {ratio(t['ours_target_refined_ms'], t['ocv_ms'])})"
-    )
+    print(f"== time, {t['image']} ({t['markers']} markers), CPU ms per frame    ours   OpenCV+IPPE  ratio")
+    for k, what in (
+        ("ours_all_refined_ms", "defaults (AprilTag library), every pose refined"),
+        ("ours_target_refined_ms", "defaults, one target id refined"),
+        ("ours_opencv_quads_target_refined_ms", "OpenCV quads, one target id refined"),
+    ):
+        print(f"{what:52s} {t[k]:6.1f}  {t['ocv_ms']:8.1f}  {ratio(t[k], t['ocv_ms'])}")
     targets = {
         "id_sets_where_opencv_gets_them": c["ocv_gets_ours_too"] == c["ocv_gets"],
         "no_false_ids_right_dictionary": c["false_ours"] == 0,
@@ -419,6 +425,7 @@ def report(ids: dict, poses: dict, arm: dict, t: dict) -> dict:
         "board_pose_position_within_1pct_every_marker": so["pos_pct_max"] <= 1.0,
         "board_pose_90pct_angles_within_2deg": so["angles_within_2deg"] >= 0.9,
         "le_10ms_three_markers_target_refined": t["ours_target_refined_ms"] <= 10.0,
+        "le_10ms_three_markers_opencv_quads_target_refined": t["ours_opencv_quads_target_refined_ms"] <= 10.0,
         "le_10ms_three_markers_all_refined": t["ours_all_refined_ms"] <= 10.0,
     }
     print("targets:", ", ".join(f"{k} {'yes' if v else 'NO'}" for k, v in targets.items()))

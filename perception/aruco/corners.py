@@ -8,28 +8,33 @@ import numpy as np
 from perception.camera import CameraModel
 
 
-def _edge_points(
-    g: np.ndarray, a: np.ndarray, b: np.ndarray, outward: np.ndarray, reach: float
-) -> np.ndarray:
-    """Sub-pixel points of the dark-to-light edge between corners a and b (the middle 70 % of the side): along the
-    outward normal, where the intensity profile crosses halfway between its inner and outer ends."""
+def _edge_points(g: np.ndarray, c: np.ndarray, outward: np.ndarray, reach: float) -> list[np.ndarray]:
+    """Sub-pixel points of the dark-to-light edge of each side i (corner i to corner i + 1, the middle 70 % of
+    it): along its outward normal ``outward[i]``, where the intensity profile crosses halfway between its inner and
+    outer ends. One remap for the four sides (per side it costs 10x the arithmetic)."""
     step = 0.25
-    length = float(np.linalg.norm(b - a))
-    m = max(4, int(0.7 * length))
-    base = a + np.linspace(0.15, 0.85, m)[:, None] * (b - a)
     offs = np.arange(-reach, reach + 1e-9, step)
-    pts = (base[:, None, :] + offs[None, :, None] * outward).astype(np.float32)
+    bases, normals = [], []
+    for i in range(4):
+        a, b = c[i], c[(i + 1) % 4]
+        m = max(4, int(0.7 * float(np.linalg.norm(b - a))))
+        bases.append(a + np.linspace(0.15, 0.85, m)[:, None] * (b - a))
+        normals.append(np.broadcast_to(outward[i], (m, 2)))
+    base, nrm = np.concatenate(bases), np.concatenate(normals)
+    pts = (base[:, None, :] + offs[None, :, None] * nrm[:, None, :]).astype(np.float32)
     prof = cv2.remap(g, pts[..., 0], pts[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     lo, hi = prof[:, 0], prof[:, -1]
     mid = 0.5 * (lo + hi)
     above = prof >= mid[:, None]
     j = np.clip(np.argmax(above, axis=1), 1, len(offs) - 1)
-    rows = np.arange(m)
+    rows = np.arange(len(base))
     p0, p1 = prof[rows, j - 1], prof[rows, j]
     ok = (hi - lo > 10.0) & above[rows, j] & ~above[rows, j - 1]
     frac = (mid - p0) / np.maximum(p1 - p0, 1e-6)
     s = offs[j - 1] + np.clip(frac, 0.0, 1.0) * step
-    return (base + s[:, None] * outward)[ok]
+    found = base + s[:, None] * nrm
+    split = np.cumsum([len(x) for x in bases])[:-1]
+    return [f[k] for f, k in zip(np.split(found, split), np.split(ok, split))]
 
 
 def _fit_line(pts: np.ndarray) -> np.ndarray | None:
@@ -60,14 +65,14 @@ def refine_corners_by_edges(
     module = float(np.mean(np.linalg.norm(np.roll(c, -1, axis=0) - c, axis=1))) / bits
     reach = float(np.clip(0.45 * module, 0.75, 3.0))  # stay within the one-module black border
     centre = c.mean(axis=0)
-    lines = []
+    outward = np.empty((4, 2))
     for i in range(4):
         a, b = c[i], c[(i + 1) % 4]
         d = (b - a) / max(float(np.linalg.norm(b - a)), 1e-9)
         n = np.array([-d[1], d[0]])
-        if np.dot(n, 0.5 * (a + b) - centre) < 0:
-            n = -n
-        pts = _edge_points(g, a, b, n, reach)
+        outward[i] = -n if np.dot(n, 0.5 * (a + b) - centre) < 0 else n
+    lines = []
+    for pts in _edge_points(g, c, outward, reach):
         if camera is not None and len(pts):
             pts = cv2.undistortPoints(pts.reshape(-1, 1, 2), camera.K, camera.dist).reshape(-1, 2)
         line = _fit_line(pts)
@@ -76,7 +81,8 @@ def refine_corners_by_edges(
         lines.append(line)
     out = np.empty((4, 2))
     for i in range(4):
-        p = np.cross(lines[i - 1], lines[i])
+        a, b = lines[i - 1], lines[i]  # their intersection: the cross product (np.cross costs 10x this)
+        p = np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
         if abs(p[2]) < 1e-12:
             return c
         out[i] = p[:2] / p[2]
