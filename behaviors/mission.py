@@ -26,12 +26,14 @@ def run_mission(
     out: str | Path,
     progress: Callable[[str], None] | None = None,
     overwrite: bool = False,
+    backend=None,
 ) -> dict:
     """Run one mission and write its folder; returns the summary (also in ``out/summary.json``).
 
     The folder is staged beside ``out`` and swapped in whole (:class:`eventbot.run_folder.RunFolder`): a run
     refused before it starts leaves ``out`` as it was. Ctrl-C or SIGTERM end the run with reason ``interrupted``
-    or ``terminated``, write its folder, and are raised again."""
+    or ``terminated``, write its folder, and are raised again. ``backend``: the robot (default: the simulator
+    the config describes; ``eventbot-ros mission`` passes a ROS 2 robot)."""
     say = progress or (lambda s: None)
     world = Path(cfg.world.source)
     inputs = [world] if world.suffix in (".yaml", ".yml") else []
@@ -42,7 +44,7 @@ def run_mission(
 
             sinks.append(McapRecorder(folder.path / cfg.output.record))
         try:
-            session = MissionSession(cfg, sinks=sinks, say=say)
+            session = MissionSession(cfg, sinks=sinks, say=say, backend=backend)
             try:
                 summary, stopped = _run(session, folder.path, say)
             finally:
@@ -58,12 +60,9 @@ def run_mission(
 
 def _run(session: MissionSession, out: Path, say: Callable[[str], None]) -> tuple[dict, BaseException | None]:
     """(summary, the interrupt that stopped the run or None), the run folder written into ``out``."""
-    cfg, cam, target = session.config, session.camera, session.target
+    cfg, target = session.config, session.target
     write_tree_files(session.root, out)
-    say(
-        f"world {cfg.world.source!r} seed {cfg.seed}, camera {cfg.camera.profile} {cam.width}x{cam.height} @ "
-        f"{cam.rate_hz:g} Hz, target {target.dictionary} id {target.id} ({target.size:g} m)"
-    )
+    say(f"{session.backend.description}, target {target.dictionary} id {target.id} ({target.size:g} m)")
     stopped = None
     try:
         while not session.done:

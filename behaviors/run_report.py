@@ -26,9 +26,11 @@ class RunLog:
         self.t_detect = None
         self.t_arrive = None
 
-    def record(self, t: float, root, slam, world, robot) -> None:
+    def record(self, t: float, root, slam, backend, robot) -> None:
+        """``backend.ground_truth_pose()``: the true pose in simulation, None on a real robot."""
         bb = py_trees.blackboard.Blackboard
-        gt = np.asarray(world.ground_truth_pose(), dtype=np.float64)
+        truth = backend.ground_truth_pose()
+        gt = np.asarray(truth, dtype=np.float64) if truth is not None else np.full(3, np.nan)
         est = np.asarray(slam.pose, dtype=np.float64) if slam.T_map_odom is not None else np.full(3, np.nan)
         self.gt.append(gt)
         self.est.append(est)

@@ -1,7 +1,8 @@
 """The composition root of a mission: :class:`MissionSession` builds one from a :class:`MissionConfig`.
 
-It builds the pybullet world (and the DAVIS rig around it with an event camera), a :class:`SimRobot` (the
-:class:`~behaviors.interface.RobotInterface` over the world), SLAM with its occupancy grid, the ArUco detector and
+It builds the robot backend (:class:`SimBackend`: the pybullet world, and the DAVIS rig around it with an event
+camera; or a ROS 2 robot handed in, :class:`behaviors.ros.robot.RosBackend`), a :class:`BackendRobot` (the
+:class:`~behaviors.interface.RobotInterface` the tree drives), SLAM with its occupancy grid, the ArUco detector and
 the tree, and advances them with :meth:`MissionSession.step` on the sim clock: the tree ticks every
 ``robot.control_dt``, and every reading and perception result goes to the session's sinks
 (:class:`perception.messages.MessageSink`: an MCAP recorder, the ROS 2 publishers of the bridge). Without a task
@@ -39,21 +40,21 @@ log = logging.getLogger(__name__)
 ARRIVED = "arrived at the standoff in front of the marker"
 
 
-class SimRobot:
-    """The tree's robot over a ``sim.World`` (or the DAVIS rig around it): readings delivered by its ``step``
-    wait here for the next poll."""
+class BackendRobot:
+    """The tree's robot (:class:`~behaviors.interface.RobotInterface`) over a backend: its clock, its velocity
+    command, and the readings the backend delivered, waiting here for the next poll."""
 
-    def __init__(self, sim):
-        self.sim = sim
+    def __init__(self, backend):
+        self.backend = backend
         self._batch = SensorBatch()
         self.cmd = (0.0, 0.0)
 
     def now(self) -> float:
-        return float(self.sim.time)
+        return float(self.backend.time)
 
     def send_velocity(self, v: float, w: float) -> None:
         self.cmd = (float(v), float(w))
-        self.sim.robot.cmd_vel(float(v), float(w))
+        self.backend.send_velocity(float(v), float(w))
 
     def stop(self) -> None:
         self.send_velocity(0.0, 0.0)
@@ -64,6 +65,62 @@ class SimRobot:
 
     def deliver(self, batch: SensorBatch) -> None:
         self._batch.extend(batch)
+
+
+class SimBackend:
+    """The pybullet world (with the DAVIS rig around it when the config has an event camera) as a mission's
+    robot (:class:`~behaviors.interface.RobotBackend`)."""
+
+    def __init__(self, cfg: MissionConfig):
+        from sim.sensors import camera_config
+        from sim.world import World, load_world_spec, random_world_spec
+
+        src = cfg.world.source
+        spec = random_world_spec(cfg.seed) if src == "random" else load_world_spec(src)
+        self.camera = cam = camera_config(cfg.camera.profile, cfg.camera.size, cfg.camera.rate)
+        self.world = World(
+            spec, seed=cfg.seed, camera_profile=cfg.camera.profile, gui=cfg.world.gui, camera=cam
+        )
+        self.rig = None
+        if cfg.events.enabled:  # the DAVIS is polled after every physics step
+            from sim.davis import DavisRig
+
+            self.rig = DavisRig(self.world)
+        self.sim = self.rig or self.world
+        self.markers = self.world.markers
+        self.bounds = self.world.bounds
+        self.T_base_cam = cam.T_base_cam
+        self.T_base_lidar = self.world.lidar_config.T_base_lidar
+        self.T_base_events = self.rig.davis.T_base_cam if self.rig is not None else None
+        self.event_source = self.rig
+        self.description = f"world {src!r} seed {cfg.seed}, camera {cfg.camera.profile} {cam.width}x{cam.height} @ {cam.rate_hz:g} Hz"
+
+    @property
+    def time(self) -> float:
+        return float(self.world.time)
+
+    def resolved(self, cfg: MissionConfig) -> MissionConfig:
+        """``cfg`` with the camera's size and rate as simulated."""
+        cam = self.camera
+        return dataclasses.replace(
+            cfg, camera=dataclasses.replace(cfg.camera, size=(cam.width, cam.height), rate=cam.rate_hz)
+        )
+
+    def send_velocity(self, v: float, w: float) -> None:
+        self.world.robot.cmd_vel(v, w)
+
+    def advance(self, dt: float) -> SensorBatch:
+        return self.sim.step(dt)
+
+    def fault(self) -> str | None:
+        return None
+
+    def ground_truth_pose(self):
+        return self.world.ground_truth_pose()
+
+    def close(self) -> None:
+        self.world.robot.cmd_vel(0.0, 0.0)
+        self.world.close()
 
 
 class Target(NamedTuple):
@@ -123,16 +180,6 @@ def detector_factory(dictionary: str, size: float) -> Callable:
     return make
 
 
-def _build_world(cfg: MissionConfig):
-    from sim.sensors import camera_config
-    from sim.world import World, load_world_spec, random_world_spec
-
-    src = cfg.world.source
-    spec = random_world_spec(cfg.seed) if src == "random" else load_world_spec(src)
-    cam = camera_config(cfg.camera.profile, cfg.camera.size, cfg.camera.rate)
-    return World(spec, seed=cfg.seed, camera_profile=cfg.camera.profile, gui=cfg.world.gui, camera=cam), cam
-
-
 class MissionSession:
     """One mission (or, without a task, the robot and its perception), stepped on the sim clock."""
 
@@ -142,16 +189,18 @@ class MissionSession:
         sinks: Iterable[MessageSink] = (),
         say: Callable[[str], None] | None = None,
         report_detections: bool = True,
+        backend=None,
     ):
         """``sinks`` receive every reading and result; ``report_detections=False`` keeps the detections from
-        them (another detector publishes them)."""
+        them (another detector publishes them); ``backend``: the robot (default: the simulator the config
+        describes, :class:`SimBackend`; a ROS 2 robot: :class:`behaviors.ros.robot.RosBackend`)."""
         self.say = say or (lambda s: None)
         self.out = Fanout(list(sinks))
-        self.world, cam = _build_world(cfg)
+        self.backend = backend if backend is not None else SimBackend(cfg)
         try:
-            self._build(cfg, cam, report_detections)
+            self._build(cfg, report_detections)
         except BaseException:
-            self.world.close()
+            self.backend.close()
             raise
         self.cmd = (0.0, 0.0)
         self._t_cmd = -math.inf
@@ -160,33 +209,28 @@ class MissionSession:
         self.reason: str | None = None
         self.log = RunLog()
         self._wall0 = self._cpu0 = None
-        T_base_events = self.rig.davis.T_base_cam if self.rig is not None else None
-        self.out.write_static_tf(cam.T_base_cam, self.world.lidar_config.T_base_lidar, 0.0, T_base_events)
-        self.out.write_clock(0.0)
+        b = self.backend
+        self.out.write_static_tf(b.T_base_cam, b.T_base_lidar, self.time, b.T_base_events)
+        self.out.write_clock(self.time)
 
-    def _build(self, cfg: MissionConfig, cam, report_detections: bool) -> None:
-        world = self.world
-        self.target = target = resolve_target(cfg, world.markers)
+    def _build(self, cfg: MissionConfig, report_detections: bool) -> None:
+        backend = self.backend
+        self.target = target = resolve_target(cfg, backend.markers)
         self.out.marker_size = target.size
         tree_cfg = dataclasses.replace(cfg.tree, target_id=-1 if target.id is None else target.id)
-        #: the config as run: the target, the camera's size and rate filled in (``eventbot-mission --config``)
-        self.config = dataclasses.replace(
-            cfg,
-            target=dataclasses.replace(
-                cfg.target, dictionary=target.dictionary, id=target.id, marker_size=target.size
-            ),
-            camera=dataclasses.replace(cfg.camera, size=(cam.width, cam.height), rate=cam.rate_hz),
-            tree=tree_cfg,
+        #: the config as run: the target (and in simulation the camera's size and rate) filled in
+        #: (``eventbot-mission --config RUN/config.json`` replays the run)
+        self.config = backend.resolved(
+            dataclasses.replace(
+                cfg,
+                target=dataclasses.replace(
+                    cfg.target, dictionary=target.dictionary, id=target.id, marker_size=target.size
+                ),
+                tree=tree_cfg,
+            )
         )
-        self.camera = cam
-        self.rig = None
-        if cfg.events.enabled:  # the DAVIS is polled after every physics step
-            from sim.davis import DavisRig
-
-            self.rig = DavisRig(world)
-        self.sim = self.rig or world
-        self.robot = SimRobot(self.sim)
-        self.grid = OccupancyGrid.around(world.bounds, cfg.grid, pad=1.0)
+        self.robot = BackendRobot(backend)
+        self.grid = OccupancyGrid.around(backend.bounds, cfg.grid, pad=1.0)
         self.slam = ScanMatchingSlam(cfg.slam, grid=self.grid, initial_pose=None)
         init_blackboard()
         self.tree = build_mission_tree(
@@ -197,7 +241,11 @@ class MissionSession:
         if self.out.sinks and report_detections:
             factory = recording_detector_factory(factory, self.out)
         self.bt.setup(
-            robot=self.robot, slam=self.slam, detector_factory=factory, event_source=self.rig, sink=self.out
+            robot=self.robot,
+            slam=self.slam,
+            detector_factory=factory,
+            event_source=backend.event_source,
+            sink=self.out,
         )
 
     # ------------------------------------------------------------------------------------------------ running
@@ -207,7 +255,7 @@ class MissionSession:
 
     @property
     def time(self) -> float:
-        return float(self.world.time)
+        return float(self.backend.time)
 
     @property
     def root(self) -> py_trees.behaviour.Behaviour:
@@ -235,16 +283,20 @@ class MissionSession:
         cfg = self.config
         if not cfg.task:
             v, w = self.cmd if self.time - self._t_cmd <= cfg.robot.cmd_timeout else (0.0, 0.0)
-            self.world.robot.cmd_vel(v, w)
+            self.backend.send_velocity(v, w)
         if self.time + 1e-9 >= self._next_tick:
             self._next_tick += cfg.robot.control_dt
             self._tick()
             if self.done:
                 return
-        batch = self.sim.step(dt)
+        batch = self.backend.advance(dt)
         self.out.write_readings(batch)
         self.robot.deliver(batch)
         t = self.time
+        fault = self.backend.fault()
+        if fault is not None:
+            self.finish(fault)
+            return
         if not cfg.task and cfg.max_sim_time is not None and t >= cfg.max_sim_time - 1e-9:
             self.bt.tick()  # perception takes in the readings delivered since the last tick
             self.finish(f"max sim time {cfg.max_sim_time:g} s reached")
@@ -253,7 +305,7 @@ class MissionSession:
     def _tick(self) -> None:
         self.bt.tick()
         t, root, cfg = self.time, self.tree.root, self.config
-        self.log.record(t, root, self.slam, self.world, self.robot)
+        self.log.record(t, root, self.slam, self.backend, self.robot)
         running = root.status == py_trees.common.Status.RUNNING
         if t + 1e-9 >= self._next_map and self.slam.T_map_odom is not None:
             self._next_map = t + cfg.output.map_period
@@ -280,7 +332,7 @@ class MissionSession:
         """End the session with ``reason`` (the robot stopped)."""
         if not self.done:
             self.done, self.reason = True, reason
-            self.world.robot.cmd_vel(0.0, 0.0)
+            self.robot.stop()
             if self.slam.T_map_odom is not None:
                 self.out.write_map(self.grid, self.time, self.slam.T_map_odom)
 
@@ -299,6 +351,5 @@ class MissionSession:
         return summarise(self, wall, cpu)
 
     def close(self) -> None:
-        self.world.robot.cmd_vel(0.0, 0.0)
-        self.world.close()
+        self.backend.close()
         py_trees.blackboard.Blackboard.clear()

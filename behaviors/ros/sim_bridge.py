@@ -126,9 +126,8 @@ def run_sim_node(
                     node.get_logger().warning("/cmd_vel with a non-finite velocity rejected")
 
         node.create_subscription(Twist, "/cmd_vel", on_cmd, 10)
-        c = session.camera
         say(
-            f"eventbot-ros sim: world {cfg.mission.world.source!r}, camera {c.width}x{c.height} @ {c.rate_hz:g} Hz, "
+            f"eventbot-ros sim: {session.backend.description}, "
             f"{'mission' if cfg.mission.task else '/cmd_vel'} drives, real-time factor {cfg.real_time_factor:g}"
         )
         wall0 = time.perf_counter()

@@ -159,7 +159,7 @@ def test_events_topic(world_file, tmp_path):
     session, _ = _run(cfg, path, drive_after=0.0, report_detections=False)
     msgs, _, _ = _read(path)
     assert "/aruco/poses" not in msgs
-    davis = session.rig.davis
+    davis = session.backend.rig.davis
     w, h = davis.sensor_size
     # rendered adaptively: at most 1 px of apparent motion between samples, many samples per camera frame
     assert (

@@ -37,11 +37,11 @@ def session(world_file):
 @pytest.mark.parametrize("bad", [(math.nan, 0.0), (0.0, math.inf), (-math.inf, math.nan)])
 def test_non_finite_command_is_rejected_and_the_last_one_stays(session, bad, caplog):
     assert session.command(0.2, 0.0)
-    x0 = session.world.robot.pose()[0]
+    x0 = session.backend.world.robot.pose()[0]
     with caplog.at_level(logging.WARNING, logger="behaviors.session"):
         assert not session.command(*bad)
     assert "non-finite" in caplog.text
     assert session.cmd == (0.2, 0.0)
     for _ in range(10):  # 0.2 s: cmd_vel must not raise, and the robot keeps the last valid command
         session.step(0.02)
-    assert session.world.robot.pose()[0] > x0 + 0.01
+    assert session.backend.world.robot.pose()[0] > x0 + 0.01
