@@ -18,7 +18,8 @@ camera's defaults). Detection time per frame (OpenCV on one thread): CPU time of
 time, per frame the median of 25 calls, on ten frames.
 
     .venv/bin/python benchmarks/aruco_accuracy.py [--out out/aruco_accuracy] [--samples 3] [--supersample 3]
-        [--noise 2] [--blur 0] [--renderer raster|tiny] [--pose-points pattern|corners] [--no-second]
+        [--noise 2] [--blur 0] [--renderer raster|tiny] [--pose-points pattern|corners] [--edge-iterations 2]
+        [--no-second]
 
 Prints tables, writes ``aruco_accuracy_main.png``, ``aruco_accuracy_ss1.png`` and ``results.json`` to ``--out``; the
 last line is one JSON object.
@@ -168,7 +169,7 @@ def time_detection(det: ArucoDetector, frames: list[np.ndarray], repeats: int = 
     }
 
 
-def main(argv: list[str] | None = None) -> int:
+def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="out/aruco_accuracy")
     ap.add_argument("--samples", type=int, default=3, help="views per (distance, angle) cell")
@@ -194,11 +195,23 @@ def main(argv: list[str] | None = None) -> int:
         default=ArucoConfig.pose_points,
         help="ArucoConfig.pose_points: IPPE on the 4 corners, or refined on the cell edges",
     )
-    args = ap.parse_args(argv)
+    ap.add_argument(
+        "--edge-iterations",
+        type=int,
+        default=ArucoConfig.edge_iterations,
+        help="ArucoConfig.edge_iterations: rounds of the corners' edge-line fit",
+    )
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
 
-    config = ArucoConfig(dictionary=DICT, marker_size=SIZE, pose_points=args.pose_points)
+    config = ArucoConfig(
+        dictionary=DICT, marker_size=SIZE, pose_points=args.pose_points, edge_iterations=args.edge_iterations
+    )
     worlds = [make_world(args.supersample, args.renderer)]
     worlds += [] if args.no_second else [make_world(1, args.renderer)]
     try:

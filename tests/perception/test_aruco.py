@@ -442,3 +442,22 @@ def test_pattern_points_at_15_degrees():
     assert rotation_angle_deg(d.alternatives[0].T_cam_marker[:3, :3], T[:3, :3]) > 10.0
     with pytest.raises(ArucoError, match="pose_points"):
         ArucoConfig(pose_points="edges")
+
+
+@pytest.mark.parametrize("dictionary", ["DICT_APRILTAG_36h11", "DICT_APRILTAG_25h9", "DICT_APRILTAG_16h5"])
+def test_apriltag_families_through_the_apriltag_library_match_opencv(dictionary):
+    """The AprilTag library reads OpenCV's AprilTag markers with the same ids and corners in OpenCV's order."""
+    img = np.full((300, 400), 255, np.uint8)
+    img[60:220, 100:260] = generate_marker(dictionary, 3, 160)
+    img = cv2.GaussianBlur(img, (3, 3), 0.8)
+    ours = ArucoDetector(ArucoConfig(dictionary=dictionary, edge_refinement=False)).detect(img)
+    cfg = ArucoConfig(dictionary=dictionary, backend="opencv", edge_refinement=False)
+    ref = ArucoDetector(cfg).detect(img)
+    assert [d.id for d in ours] == [d.id for d in ref] == [3]
+    assert np.max(np.abs(ours[0].corners - ref[0].corners)) < 1.5
+    assert np.allclose(ours[0].corners[0], [99.5, 59.5], atol=1.5)  # TL first
+
+
+def test_backend_apriltag_needs_an_apriltag_family():
+    with pytest.raises(ArucoError, match="backend 'apriltag' needs an AprilTag dictionary"):
+        ArucoConfig(dictionary="DICT_4X4_50", backend="apriltag")
