@@ -110,8 +110,15 @@ def _track_into(
         "python": platform.python_version(),
     }
     if plots:
-        from tracker.plots import write_figures
+        from dataclasses import replace
 
-        summary["figures"] = [str(p.name) for p in write_figures(ds, result, cfg, out_dir / "figures")]
+        from tracker.plots import write_figures
+        from tracker.sources import tracking_inputs
+
+        inputs = tracking_inputs(
+            ds, cfg
+        )  # the events and frames the tracker saw (filtered; built from events)
+        shown = replace(ds, events=inputs.events, frames=inputs.frames)
+        summary["figures"] = [str(p.name) for p in write_figures(shown, result, cfg, out_dir / "figures")]
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
     return summary

@@ -114,3 +114,12 @@ def test_eventbot_track_on_prophesee_events_in_each_format(tmp_path, capsys, nam
     assert rc == 0 and s["features"] > 10 and s["mean_track_length_s"] > 0
     summary = json.loads((tmp_path / "r" / "summary.json").read_text())
     assert summary["events"] == ev.size and summary["sensor_size"] == [1280, 720]
+
+
+def test_figures_of_a_run_without_intensity_frames(tmp_path, capsys, rects_40_20):
+    ev, _, _ = rects_40_20
+    path = write_recording(tmp_path / "rects.npz", Recording(ev, (240, 180)))
+    rc, s = _run([str(path), "--out", str(tmp_path / "r"), "--init-from", "events", "--plots"], capsys)
+    assert rc == 0 and s["tracks"] > 0
+    figs = json.loads((tmp_path / "r" / "summary.json").read_text())["figures"]
+    assert "fig05_corners.png" in figs and (tmp_path / "r" / "figures" / "fig13_trajectories.png").is_file()
