@@ -19,7 +19,7 @@ $(STAMP): pyproject.toml
 	@$(MAKE) --no-print-directory deps
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e ".[dev,ros]"
+	$(PY) -m pip install --quiet -e ".[dev,ros,cluster]"
 	@touch $(STAMP)
 
 setup: $(STAMP)
