@@ -6,10 +6,12 @@ of the cell boundaries (quiet zone included) pin it to about one.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import cv2
 import numpy as np
+from numba import njit
 
 from perception.aruco.dictionaries import generate_marker, marker_bits
 from perception.aruco.geometry import square_object_points
@@ -134,6 +136,45 @@ def pattern_edge_points(
     return found[ok], seg[ok]
 
 
+@njit(cache=True)
+def _pattern_residuals(X, ends, und, seg, f):  # pragma: no cover - compiled
+    """k x N point-to-boundary residuals (px) for k parameter vectors (rvec, tvec, growth): each boundary's end
+    points ``ends`` (2 per boundary) projected to normalised coordinates, the line through them, and each
+    undistorted point's signed distance to its boundary ``seg``, times the focal length, minus the growth. A
+    numba kernel: the same arithmetic in numpy costs ~0.4 ms a call on 20-60 px markers in small-array overhead."""
+    k, n, s = X.shape[0], und.shape[0], ends.shape[0] // 2
+    out = np.empty((k, n))
+    nrm = np.empty((s, 2))
+    off = np.empty(s)
+    for q in range(k):
+        rx, ry, rz = X[q, 0], X[q, 1], X[q, 2]
+        th = math.sqrt(rx * rx + ry * ry + rz * rz)
+        R = np.eye(3)
+        if th > 1e-15:
+            ux, uy, uz = rx / th, ry / th, rz / th
+            c, sn = math.cos(th), math.sin(th)
+            C = 1.0 - c
+            R[0, 0], R[0, 1], R[0, 2] = c + ux * ux * C, ux * uy * C - uz * sn, ux * uz * C + uy * sn
+            R[1, 0], R[1, 1], R[1, 2] = uy * ux * C + uz * sn, c + uy * uy * C, uy * uz * C - ux * sn
+            R[2, 0], R[2, 1], R[2, 2] = uz * ux * C - uy * sn, uz * uy * C + ux * sn, c + uz * uz * C
+        for j in range(s):
+            ab = np.empty((2, 2))
+            for e in range(2):
+                P = ends[2 * j + e]
+                px = R[0, 0] * P[0] + R[0, 1] * P[1] + R[0, 2] * P[2] + X[q, 3]
+                py = R[1, 0] * P[0] + R[1, 1] * P[1] + R[1, 2] * P[2] + X[q, 4]
+                pz = R[2, 0] * P[0] + R[2, 1] * P[1] + R[2, 2] * P[2] + X[q, 5]
+                ab[e, 0], ab[e, 1] = px / pz, py / pz
+            dx, dy = ab[1, 0] - ab[0, 0], ab[1, 1] - ab[0, 1]
+            ln = max(math.hypot(dx, dy), 1e-12)
+            nrm[j, 0], nrm[j, 1] = -dy / ln, dx / ln
+            off[j] = nrm[j, 0] * ab[0, 0] + nrm[j, 1] * ab[0, 1]
+        for i in range(n):
+            j = seg[i]
+            out[q, i] = f * (und[i, 0] * nrm[j, 0] + und[i, 1] * nrm[j, 1] - off[j]) - X[q, 6]
+    return out
+
+
 def refine_pose_by_pattern(
     points: np.ndarray,
     seg: np.ndarray,
@@ -148,22 +189,13 @@ def refine_pose_by_pattern(
     the black cells (px). Returns (rvec, tvec, RMS point-to-line residual px) or None."""
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     f = float(camera.K[0, 0])
-    und = cv2.undistortPoints(pts.reshape(-1, 1, 2), camera.K, camera.dist).reshape(-1, 2)
-    seg = np.asarray(seg, dtype=np.intp)
-    ends = edges[:, :, :3].reshape(-1, 3)  # the boundaries' end points, projected once per evaluation
+    und = cv2.undistortPoints(pts.reshape(-1, 1, 2), camera.K, camera.dist).reshape(-1, 2).astype(np.float64)
+    seg = np.ascontiguousarray(seg, dtype=np.int64)
+    ends = np.ascontiguousarray(edges[:, :, :3].reshape(-1, 3))  # boundaries' end points
 
     def residuals(X: np.ndarray) -> np.ndarray:
         """Residuals (k x N px) for k parameter vectors at once (the finite-difference Jacobian in one pass)."""
-        R = np.stack([cv2.Rodrigues(x[:3])[0] for x in X])
-        P = np.einsum("kij,nj->kni", R, ends) + X[:, None, 3:6]
-        ab = (P[..., :2] / P[..., 2:3]).reshape(len(X), -1, 2, 2)
-        dd = ab[:, :, 1] - ab[:, :, 0]
-        nrm = (
-            np.stack([-dd[..., 1], dd[..., 0]], axis=-1)
-            / np.maximum(np.hypot(dd[..., 0], dd[..., 1]), 1e-12)[..., None]
-        )
-        off = np.sum(nrm * ab[:, :, 0], axis=-1)  # line: nrm . p = off
-        return f * (np.sum(und[None] * nrm[:, seg], axis=-1) - off[:, seg]) - X[:, 6:7]
+        return _pattern_residuals(np.ascontiguousarray(X), ends, und, seg, f)
 
     # x: rvec, tvec, and the apparent growth of the black cells (px, towards white: blur, gamma, texture filtering)
     x = np.concatenate([np.asarray(rvec, float).reshape(3), np.asarray(tvec, float).reshape(3), [0.0]])
