@@ -5,7 +5,8 @@ PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
-DEB_PACKAGES := libusb-1.0-0 libgl1 libgomp1
+# chromium: the headless browser the live-view test drives (tests/integration/test_live_view.py)
+DEB_PACKAGES := libusb-1.0-0 libgl1 libgomp1 chromium
 OUT ?= out
 
 .PHONY: all setup deps demo test lint format bench clean

@@ -27,7 +27,47 @@ _KEYS = {
     "gui": "world.gui",
     "event_camera": "events.enabled",
     "record": "output.record",
+    "video": "output.video",
+    "video_speedup": "output.video_speedup",
+    "view": "output.view",
+    "view_port": "output.view_port",
+    "view_hold": "output.view_hold",
 }
+
+
+def _watch_arguments(p: argparse.ArgumentParser, d) -> None:
+    """--video and --view: the run as a video, and live in the browser."""
+    p.add_argument(
+        "--video",
+        nargs="?",
+        const="mission.mp4",
+        metavar="FILE",
+        help="also write the run as an H.264 MP4 in the run folder (default name mission.mp4): map, camera "
+        "with detections, events and tracks, the tree's active branch",
+    )
+    p.add_argument(
+        "--video-speedup",
+        type=positive_float,
+        help=f"s of sim time per s of video (default: {d.output.video_speedup:g})",
+    )
+    p.add_argument(
+        "--view",
+        action="store_const",
+        const=True,
+        help="watch the run live in the browser (Rerun's web viewer, served locally; the URL is printed) "
+        "and save it as mission.rrd in the run folder",
+    )
+    p.add_argument(
+        "--view-port",
+        type=non_negative_int,
+        help=f"the live view's HTTP port (default: {d.output.view_port})",
+    )
+    p.add_argument(
+        "--view-hold",
+        type=float,
+        metavar="S",
+        help="keep the live view up S s after the run (inf: until Ctrl-C; default: 0)",
+    )
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -87,6 +127,7 @@ def parse_args(argv=None) -> argparse.Namespace:
         help="also write the run as an MCAP file of ROS 2 topics in the run folder (default name mission.mcap; "
         "opens in Foxglove; needs the mcap packages of the [ros] extra, not ROS itself)",
     )
+    _watch_arguments(p, d)
     p.add_argument("--out", default="out/mission", help="run folder (default: out/mission)")
     p.add_argument(
         "--overwrite",

@@ -77,6 +77,19 @@ class EventsConfig:
     enabled: bool = False  # a DAVIS on the robot (sim.davis) and the event-ICP tracker in the tree
 
 
+def check_video_settings(name: str, speedup: float, fps: float) -> None:
+    """An MP4 file name (no folder) and positive speed-up and frame rate."""
+    if not name.lower().endswith(".mp4") or Path(name).name != name:
+        raise MissionError(f"output.video: expected a file name ending in .mp4 (no folder), got {name!r}")
+    for key, v in (("output.video_speedup", speedup), ("output.video_fps", fps)):
+        if not (math.isfinite(v) and v > 0):
+            raise MissionError(f"{key} must be a positive number, got {v!r}")
+    if speedup / fps < 1e-3:
+        raise MissionError(
+            f"output.video_speedup / output.video_fps: {speedup / fps:g} s of sim time a frame"
+        )
+
+
 @dataclass(frozen=True)
 class OutputConfig:
     progress_period: float = 10.0  # s of sim time between progress lines
@@ -84,6 +97,25 @@ class OutputConfig:
     record: str | None = None  # MCAP file name in the run folder (ROS 2 topics, opens in Foxglove), or None
     map_period: float = 1.0  # s of sim time between map messages to the sinks
     tree_period: float = 0.5  # s of sim time between tree snapshots to the sinks
+    video: str | None = None  # MP4 file name in the run folder (behaviors.video), or None
+    video_speedup: float = 4.0  # s of sim time per second of video
+    video_fps: float = 10.0  # video frames per second (a frame every video_speedup / video_fps s of sim time)
+    view: bool = False  # serve the live view (Rerun's web viewer, behaviors.live_view) while the run goes on
+    view_port: int = 9090  # the web viewer's HTTP port (0: a free one); its data server takes a free port
+    view_hold: float = 0.0  # s of wall time the live view stays up after the run (inf: until Ctrl-C)
+    rrd: str | None = None  # Rerun recording file in the run folder (None: mission.rrd with view, else none)
+
+    def __post_init__(self):
+        if self.video is not None:
+            check_video_settings(self.video, self.video_speedup, self.video_fps)
+        if not 0 <= self.view_port <= 65535:
+            raise MissionError(f"output.view_port must be 0..65535, got {self.view_port!r}")
+        if not self.view_hold >= 0:
+            raise MissionError(f"output.view_hold must be >= 0 s, got {self.view_hold!r}")
+        if self.rrd is not None and (not self.rrd.endswith(".rrd") or Path(self.rrd).name != self.rrd):
+            raise MissionError(
+                f"output.rrd: expected a file name ending in .rrd, no folder, got {self.rrd!r}"
+            )
 
 
 @dataclass(frozen=True)

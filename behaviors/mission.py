@@ -44,6 +44,7 @@ def run_mission(
 
             sinks.append(McapRecorder(folder.path / cfg.output.record))
         try:
+            sinks += watchers(cfg, folder.path, say)
             session = MissionSession(cfg, sinks=sinks, say=say, backend=backend)
             try:
                 summary, stopped = _run(session, folder.path, say)
@@ -56,6 +57,27 @@ def run_mission(
             folder.commit(interrupt_reason(stopped))
             raise stopped
     return summary
+
+
+def watchers(cfg: MissionConfig, out: Path, say: Callable[[str], None]) -> list:
+    """The sinks that watch the run: the video (``output.video``), the live view and its recording
+    (``output.view``, ``output.rrd``)."""
+    o, sinks = cfg.output, []
+    if o.video:
+        from behaviors.video import VideoSink
+
+        sinks.append(VideoSink(out / o.video, o.video_speedup, o.video_fps))
+    rrd = o.rrd or ("mission.rrd" if o.view else None)
+    if o.view or rrd:
+        from behaviors.live_view import LiveView
+
+        try:
+            sinks.append(LiveView(out / rrd, o.view, o.view_port, o.view_hold, cfg.events.enabled, say))
+        except BaseException:
+            for s in sinks:
+                s.close()
+            raise
+    return sinks
 
 
 def _run(session: MissionSession, out: Path, say: Callable[[str], None]) -> tuple[dict, BaseException | None]:
@@ -78,6 +100,9 @@ def _run(session: MissionSession, out: Path, say: Callable[[str], None]) -> tupl
             summary["event_camera"] = event_outputs(session.tree.events, out)
         if cfg.output.record:
             summary["recording"] = cfg.output.record
+        for sink in session.out.sinks:  # the video and the live view say what they wrote
+            if hasattr(sink, "summary"):
+                summary.update(sink.summary())
         write_run_folder(session, out, summary)
     say(
         f"{'SUCCESS' if summary['success'] else 'FAILURE'}: {summary['reason']} (sim {session.time:.1f} s, "

@@ -324,6 +324,9 @@ class MissionSession:
             )
         elif cfg.max_sim_time is not None and t > cfg.max_sim_time + 30.0:  # the tree's own budget failed
             self.finish("time budget exhausted (mission loop)")
+        for sink in self.out.sinks:  # watchers (behaviors.video, behaviors.live_view) read the session
+            if hasattr(sink, "on_tick"):
+                sink.on_tick(self)
 
     def progress(self) -> str:
         return f"t={self.time:6.1f} s  explored {self.grid.explored_area():5.1f} m^2  | {active_branch(self.root) or self.root.status.name}"
