@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 
+from perception.aruco.geometry import _NEXT
 from perception.camera import CameraModel
 
 
@@ -44,8 +47,14 @@ def _fit_line(pts: np.ndarray) -> np.ndarray | None:
             return None
         mu = pts.mean(axis=0)
         d = pts - mu
-        normal = np.linalg.eigh(d.T @ d)[1][:, 0]  # the scatter's least direction: the line's normal
-        res = (pts - mu) @ normal
+        sxx, syy, sxy = float(d[:, 0] @ d[:, 0]), float(d[:, 1] @ d[:, 1]), float(d[:, 0] @ d[:, 1])
+        # the scatter's least direction (the line's normal), in closed form for a 2 x 2 symmetric matrix
+        lam = 0.5 * (sxx + syy) - math.hypot(0.5 * (sxx - syy), sxy)
+        v1, v2 = (sxy, lam - sxx), (lam - syy, sxy)
+        v = v1 if v1[0] * v1[0] + v1[1] * v1[1] >= v2[0] * v2[0] + v2[1] * v2[1] else v2
+        n = math.hypot(v[0], v[1])
+        normal = np.array([v[0] / n, v[1] / n]) if n > 0 else np.array([1.0, 0.0])
+        res = d @ normal
         scale = 1.4826 * np.median(np.abs(res))
         keep = np.abs(res) <= 3.0 * scale + 1e-12
         if keep.all():
@@ -62,7 +71,7 @@ def refine_corners_by_edges(
     when the fit fails or moves a corner further than a module."""
     g = gray if gray.dtype == np.float32 else gray.astype(np.float32)
     c = np.asarray(corners, dtype=np.float64)
-    module = float(np.mean(np.linalg.norm(np.roll(c, -1, axis=0) - c, axis=1))) / bits
+    module = float(np.mean(np.linalg.norm(c[_NEXT] - c, axis=1))) / bits
     reach = float(np.clip(0.45 * module, 0.75, 3.0))  # stay within the one-module black border
     centre = c.mean(axis=0)
     outward = np.empty((4, 2))

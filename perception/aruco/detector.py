@@ -33,7 +33,7 @@ from perception.aruco.config import REFINEMENTS, ArucoConfig
 from perception.aruco.corners import refine_corners_by_edges
 from perception.aruco.dictionaries import apriltag_family, generate_marker, get_dictionary, marker_bits
 from perception.aruco.errors import ArucoError
-from perception.aruco.geometry import quad_shape, rotation_angle_deg, square_object_points
+from perception.aruco.geometry import _NEXT, quad_shape, rotation_angle_deg, square_object_points
 from perception.aruco.pattern_pose import (
     edge_continuations,
     pattern_edge_points,
@@ -373,7 +373,7 @@ class ArucoDetector:
         by less than ``_PHOTOMETRIC_MAX_TURN_DEG`` and 2 % of the distance (otherwise the pose stays)."""
         from perception.aruco.photometric import refine_pose_photometric, white_grid
 
-        cell_px = float(np.mean(np.linalg.norm(np.roll(det.corners, -1, axis=0) - det.corners, axis=1)))
+        cell_px = float(np.mean(np.linalg.norm(det.corners[_NEXT] - det.corners, axis=1)))
         if cell_px / self._bits > self.config.photometric_max_cell_px:
             return det
         grid = self._white_grids.get(det.id)

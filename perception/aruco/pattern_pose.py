@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit
 
 from perception.aruco.dictionaries import generate_marker, marker_bits
-from perception.aruco.geometry import square_object_points
+from perception.aruco.geometry import _NEXT, square_object_points
 from perception.camera import CameraModel
 
 
@@ -76,7 +76,7 @@ def pattern_edge_points(
     along the shortest side are narrower than ``min_cell_px`` or fewer than 12 points are found. ``continuations``:
     :func:`edge_continuations` of ``edges`` when the caller keeps them (computed here otherwise)."""
     c = np.asarray(corners, dtype=np.float64).reshape(4, 2)
-    sides = np.linalg.norm(np.roll(c, -1, axis=0) - c, axis=1)
+    sides = np.linalg.norm(c[_NEXT] - c, axis=1)
     cell_px = float(np.mean(sides)) / bits
     if float(sides.min()) / bits < min_cell_px:  # cells too narrow along the shortest side
         return None
