@@ -32,9 +32,19 @@ from eventbot.errors import EventbotError, quote
 TRACK_KEYS = ("dataset", "sequence", "duration", "seed", "preset")
 
 
+def _cli_axes(named: dict[str, list], sets: list[str]) -> dict[str, list]:
+    """The axes of the named options (``--seeds``, ...; those given) and of ``--set``; a key in both is an error."""
+    axes = {k: v for k, v in named.items() if v}
+    for key, values in parse_set_axes(list(sets)).items():
+        if key in axes:
+            raise BatchError(f"--set {key}=... and the option for {key} are both given: give one")
+        axes[key] = values
+    return axes
+
+
 def _axes(sweep_grid: dict, cli: dict[str, list]) -> dict[str, list]:
     """The sweep's axes with the command line's replacing those of the same key; the seed axis last."""
-    axes = {**sweep_grid, **{k: v for k, v in cli.items() if v}}
+    axes = {**sweep_grid, **cli}
     if "seed" in axes:
         axes["seed"] = axes.pop("seed")
     return axes
@@ -69,12 +79,12 @@ def mission_runs(
     from behaviors.config import MissionError, load_mission_config
 
     sw = load_sweep(sweep)
-    cli = {
+    named = {
         "world.source": world_sources(families, worlds),
         "camera.profile": split_values(profiles) if profiles else [],
-        **parse_set_axes(list(sets)),
         "seed": parse_seeds(seeds) if seeds else [],
     }
+    cli = _cli_axes(named, sets)
     combos = expand(_axes(sw.grid, cli), sw.runs)
     varying = varying_keys(combos)
     runs = []
@@ -111,13 +121,13 @@ def track_runs(
 ) -> list[Run]:
     """Every tracking run of the grid: datasets x presets x values; synthetic sequences x seeds."""
     sw = load_sweep(sweep)
-    cli = {
+    named = {
         "dataset": split_values(datasets) if datasets else [],
         "sequence": split_values(synthetic) if synthetic else [],
         "preset": split_values(presets) if presets else [],
-        **parse_set_axes(list(sets)),
         "seed": parse_seeds(seeds) if seeds else [],
     }
+    cli = _cli_axes(named, sets)
     if duration is not None:
         sw.base["duration"] = duration
     combos = expand(_axes(sw.grid, cli), sw.runs)

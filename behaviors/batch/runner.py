@@ -45,7 +45,8 @@ def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iter
         return
     common = {"include_dashboard": False, "log_to_driver": False}
     if address in (None, "", "local"):
-        ray.init(num_cpus=num_cpus, _node_ip_address="127.0.0.1", **common)
+        # "local": a new instance even when `ray start` left one running on this machine
+        ray.init(address="local", num_cpus=num_cpus, _node_ip_address="127.0.0.1", **common)
     else:
         if num_cpus is not None:
             raise BatchError("--num-cpus is for a local Ray; a cluster has the CPUs its nodes give it")
