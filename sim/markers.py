@@ -14,7 +14,6 @@ from pathlib import Path
 import numpy as np
 
 # The project's one dictionary registry (numpy and OpenCV only): world files name any of its dictionaries.
-from perception.aruco.dictionaries import DICTIONARIES, dictionary_size  # noqa: F401 (re-exported)
 from perception.aruco.dictionaries import get_dictionary as aruco_dictionary
 
 
