@@ -5,6 +5,7 @@ PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
+TF2_MSGS := $(VENV)/share/tf2_msgs/eventbot-sources.sha256
 # chromium: the headless browser the live-view test drives (tests/integration/test_live_view.py)
 DEB_PACKAGES := libusb-1.0-0 libgl1 libgomp1 chromium
 OUT ?= out
@@ -23,7 +24,11 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e ".[dev,ros,cluster]"
 	@touch $(STAMP)
 
-setup: $(STAMP)
+# tf2_msgs (the messages of /tf) generated from ros/tf2_msgs into the venv; a failed build warns and carries on
+$(TF2_MSGS): $(STAMP) $(wildcard ros/tf2_msgs/*.xml ros/tf2_msgs/CMakeLists.txt ros/tf2_msgs/msg/*.msg)
+	@bash scripts/build-tf2-msgs.sh $(VENV); touch -c $@
+
+setup: $(STAMP) $(TF2_MSGS)
 
 demo: setup
 	$(VENV)/bin/eventbot-mission --world default --seed 0 --out $(OUT)/demo

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import signal
 import subprocess
@@ -28,6 +29,12 @@ TOPICS = {
     "/aruco/poses": "geometry_msgs/msg/PoseArray",
     "/aruco/markers": "visualization_msgs/msg/MarkerArray",
 }
+# tf2_msgs has no wheel: the set-up builds it (scripts/build-tf2-msgs.sh); without it the bridge skips /tf and
+# test_tf_on_the_graph skips (a failure under make test, EVENTBOT_REQUIRE_ROS=1)
+HAVE_TF2 = importlib.util.find_spec("tf2_msgs") is not None
+if HAVE_TF2:
+    TOPICS.update({"/tf": "tf2_msgs/msg/TFMessage", "/tf_static": "tf2_msgs/msg/TFMessage"})
+LATCHED = ("/map", "/tf_static")  # transient local: published once (or seldom), received by late subscribers
 WAIT = 40.0  # s of wall time at most for any one condition (a loaded machine is slow, never this slow)
 
 
@@ -66,7 +73,7 @@ class Probe:
         subs = dict(TOPICS, **{"/detector/poses": "geometry_msgs/msg/PoseArray"})
         for topic, type_name in subs.items():
             qos = QoSProfile(depth=100)
-            if topic == "/map":
+            if topic in LATCHED:
                 qos = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
             self.node.create_subscription(
                 message_class(type_name), topic, lambda m, t=topic: self.msgs[t].append(m), qos
@@ -196,6 +203,29 @@ def test_aruco_node_on_the_camera_topics(static):
     for a, b in pairs:
         pa, pb = a.poses[0].position, b.poses[0].position
         assert np.hypot(np.hypot(pa.x - pb.x, pa.y - pb.y), pa.z - pb.z) < 0.01
+
+
+def test_tf_on_the_graph(static):
+    """/tf (odom -> base_link, map -> odom) and the latched /tf_static (the sensor mounts) reach a subscriber."""
+    if not HAVE_TF2:
+        pytest.skip("tf2_msgs is not built: run scripts/build-tf2-msgs.sh (docs/ros.md, TF)")
+    want = {
+        ("odom", "base_link"): "/tf",
+        ("map", "odom"): "/tf",  # with each /map, once a second
+        ("base_link", "camera_optical_frame"): "/tf_static",
+        ("base_link", "laser"): "/tf_static",
+    }
+
+    def edges() -> dict:
+        return {
+            (tf.header.frame_id, tf.child_frame_id): topic
+            for topic in ("/tf", "/tf_static")
+            for m in static.msgs[topic]
+            for tf in m.transforms
+        }
+
+    static.spin_until(lambda: want.keys() <= edges().keys(), "every edge of the TF tree")
+    assert {k: edges()[k] for k in want} == want
 
 
 def test_map_is_latched_and_has_walls(static):
