@@ -31,8 +31,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from tracker.config import preset  # noqa: E402
+from tracker.formats import load_dataset  # noqa: E402
 from tracker.gt_estimate import KltConfig, estimate_gt_tracks_klt  # noqa: E402
-from tracker.io import read_dataset  # noqa: E402
 from tracker.metrics import MetricsError, evaluate_tracks  # noqa: E402
 from tracker.pipeline import ListFrameSource, track_events  # noqa: E402
 from tracker.sources import tracking_inputs  # noqa: E402
@@ -109,7 +109,7 @@ def events_init(cfg):
 
 
 def bench_recording(path: Path, base, name: str) -> list[dict]:
-    ds = read_dataset(path, require_calib=False)
+    ds = load_dataset(path)
     rows = []
     gt = read_tracks(path / "gt_tracks.txt") if path.is_dir() and (path / "gt_tracks.txt").is_file() else None
     ref = klt_reference(ds.frames) if len(ds.frames) >= 2 else None
@@ -175,7 +175,7 @@ def main() -> int:
             generate_sequence(args.synthetic, args.duration, args.seed, seq, progress=False)
         recs.append(seq)
     base = preset(args.preset)
-    warm = read_dataset(recs[0], require_calib=False)  # compile the kernels before anything is timed
+    warm = load_dataset(recs[0])  # compile the kernels before anything is timed
     warm.events = warm.events[:20_000]
     run_one(warm, events_init(base))
     rows = []

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from eventbot import configs
+from eventbot.errors import quote
 
 # the config machinery (files, --set, coercion) is the project's one, shared with the mission's config
 ConfigError = configs.ConfigError
@@ -33,7 +34,7 @@ class BinningConfig:
 
     def __post_init__(self) -> None:
         if self.mode not in ("count", "duration"):
-            raise ConfigError(f"binning.mode must be 'count' or 'duration', got {self.mode!r}")
+            raise ConfigError(f"binning.mode must be 'count' or 'duration', got {quote(self.mode)}")
         if self.events_per_bin < 1:
             raise ConfigError(f"binning.events_per_bin must be >= 1, got {self.events_per_bin}")
         # event cameras stamp events in microseconds: a shorter bin holds at most one timestamp, and a run of them
@@ -44,7 +45,7 @@ class BinningConfig:
                 f"cameras), got {self.duration}"
             )
         if self.timestamp not in ("mid", "end"):
-            raise ConfigError(f"binning.timestamp must be 'mid' or 'end', got {self.timestamp!r}")
+            raise ConfigError(f"binning.timestamp must be 'mid' or 'end', got {quote(self.timestamp)}")
 
 
 @dataclass(frozen=True)
@@ -124,7 +125,7 @@ class IcpConfig:
                 f"icp.max_correspondence_distance must be > 0, got {self.max_correspondence_distance}"
             )
         if self.transform not in ("rigid", "translation"):
-            raise ConfigError(f"icp.transform must be 'rigid' or 'translation', got {self.transform!r}")
+            raise ConfigError(f"icp.transform must be 'rigid' or 'translation', got {quote(self.transform)}")
 
 
 @dataclass(frozen=True)
@@ -143,7 +144,73 @@ class ReinitConfig:
         if self.min_features < 1:
             raise ConfigError(f"reinit.min_features must be >= 1, got {self.min_features}")
         if self.frame not in ("closest", "next"):
-            raise ConfigError(f"reinit.frame must be 'closest' or 'next', got {self.frame!r}")
+            raise ConfigError(f"reinit.frame must be 'closest' or 'next', got {quote(self.frame)}")
+
+
+@dataclass(frozen=True)
+class InitConfig:
+    # where (re)initialisation takes its frames: "aps", the intensity frames (§3.4), or "events", frames built from
+    # the events before each candidate time, for sensors without intensity frames (not in the paper)
+    source: Literal["aps", "events"] = "aps"
+    # "accumulate": events per pixel over the window; "time_surface": exp(-(t - t_last) / tau) of each pixel's last event
+    representation: Literal["accumulate", "time_surface"] = "accumulate"
+    window: float = 0.005  # s of events before a candidate time, when window_events is 0
+    # > 0: the last this many events instead of `window` seconds (adapts to the event rate; 3000 measured best
+    # on shapes_6dof among 1000..5000 and 2..20 ms windows, docs/tracker.md)
+    window_events: int = 3000
+    period: float = 0.01  # s between candidate event frames
+    tau: float = 0.01  # s, decay of the time surface
+    blur_sigma: float = 0.0  # px, Gaussian blur of the built image (0: none; measured worse on shapes_6dof)
+    # model points of a feature: "events", the pixels that fired in the window (thin, where the edge is), or
+    # "edges", Canny edges of the built image as for intensity frames (two contours around each line of events)
+    model: Literal["events", "edges"] = "events"
+
+    def __post_init__(self) -> None:
+        if self.source not in ("aps", "events"):
+            raise ConfigError(f"init.source must be 'aps' or 'events', got {quote(self.source)}")
+        if self.representation not in ("accumulate", "time_surface"):
+            raise ConfigError(
+                f"init.representation must be 'accumulate' or 'time_surface', got {quote(self.representation)}"
+            )
+        for key in ("window", "period", "tau"):
+            if not getattr(self, key) >= MIN_BIN_DURATION:
+                raise ConfigError(f"init.{key} must be >= {MIN_BIN_DURATION:g} s, got {getattr(self, key)}")
+        if self.model not in ("events", "edges"):
+            raise ConfigError(f"init.model must be 'events' or 'edges', got {quote(self.model)}")
+        if self.window_events < 0:
+            raise ConfigError(f"init.window_events must be >= 0, got {self.window_events}")
+        if not self.blur_sigma >= 0:
+            raise ConfigError(f"init.blur_sigma must be >= 0 px, got {self.blur_sigma}")
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    # real-sensor effects removed before binning (not in the paper, whose recordings have neither)
+    hot_pixels: bool = False  # drop the events of pixels that fire far more often than the others
+    hot_pixel_factor: float = (
+        20.0  # a hot pixel fires more than this many times the median rate of active pixels
+    )
+    hot_pixel_min_events: int = 20  # and at least this many events
+    flicker: bool = False  # drop the events of pixels that blink with a mains-powered lamp
+    flicker_hz: float = (
+        0.0  # the lamp's flicker (twice the mains frequency); 0: find 100 or 120 Hz in the data
+    )
+    flicker_ratio: float = 0.5  # Rayleigh R above which events are phase-locked to the flicker
+    flicker_radius: int = 1  # px: phase statistics pooled over the (2r+1)^2 neighbourhood of a pixel
+
+    def __post_init__(self) -> None:
+        if not self.hot_pixel_factor > 1:
+            raise ConfigError(f"filters.hot_pixel_factor must be > 1, got {self.hot_pixel_factor}")
+        if self.hot_pixel_min_events < 1:
+            raise ConfigError(f"filters.hot_pixel_min_events must be >= 1, got {self.hot_pixel_min_events}")
+        if not (self.flicker_hz == 0 or 10 <= self.flicker_hz <= 1000):
+            raise ConfigError(
+                f"filters.flicker_hz must be 0 (find it) or in 10..1000 Hz, got {self.flicker_hz}"
+            )
+        if not 0 <= self.flicker_radius <= 10:
+            raise ConfigError(f"filters.flicker_radius must be in 0..10 px, got {self.flicker_radius}")
+        if not 0 < self.flicker_ratio < 1:
+            raise ConfigError(f"filters.flicker_ratio must be in (0, 1), got {self.flicker_ratio}")
 
 
 @dataclass(frozen=True)
@@ -153,11 +220,13 @@ class TrackerConfig:
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
     icp: IcpConfig = field(default_factory=IcpConfig)
     reinit: ReinitConfig = field(default_factory=ReinitConfig)
+    init: InitConfig = field(default_factory=InitConfig)
+    filters: FilterConfig = field(default_factory=FilterConfig)
     backend: Literal["open3d", "numpy", "fast"] = "open3d"  # §3.3.2: open3d; the others register the same way
 
     def __post_init__(self) -> None:
         if self.backend not in ("open3d", "numpy", "fast"):
-            raise ConfigError(f"backend must be 'open3d', 'numpy' or 'fast', got {self.backend!r}")
+            raise ConfigError(f"backend must be 'open3d', 'numpy' or 'fast', got {quote(self.backend)}")
         if self.backend == "open3d" and self.icp.transform != "rigid":
             raise ConfigError(
                 "icp.transform='translation' needs backend 'numpy' or 'fast' (open3d estimates rigid)"
@@ -190,7 +259,7 @@ PRESETS = {"paper": _paper, "default": _default}
 
 def preset(name: str) -> TrackerConfig:
     if name not in PRESETS:
-        raise ConfigError(f"unknown tracker preset {name!r}; expected one of {sorted(PRESETS)}")
+        raise ConfigError(f"unknown tracker preset {quote(name)}; expected one of {sorted(PRESETS)}")
     return PRESETS[name]()
 
 

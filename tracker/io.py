@@ -441,9 +441,9 @@ def load_events(
     Returns (events, out-of-order events repaired)."""
     path = Path(path)
     if path.suffix == ".npy":
-        from tracker.formats.numpy_io import read_npy_events
-
-        return read_npy_events(path, sensor_size), 0
+        ev = np.load(path, allow_pickle=False)
+        validate_events(ev, sensor_size, where=str(path))
+        return ev, 0
     if not path.is_file():
         raise DatasetError(f"{path}: events file not found")
     key = cache_key(path, sorted=sort) if cache else None
@@ -595,19 +595,6 @@ def _read_t0(path: Path) -> int:
         raise DatasetError(f"{path}: expected one integer (microseconds)") from None
 
 
-def _dataset_from_recording(path: Path, fmt: str | None, sensor_size, sort: bool, cache: bool) -> Dataset:
-    from tracker.formats import read_recording
-
-    rec = read_recording(path, fmt, sensor_size=sensor_size, sort=sort, cache=cache)
-    size = rec.sensor_size
-    if size is None:
-        size = (int(rec.events["x"].max()) + 1, int(rec.events["y"].max()) + 1) if rec.events.size else (0, 0)
-    frames = [MemoryFrame(t, img, f"{path} frame {i} (t={t:.6f} s)") for i, (t, img) in enumerate(rec.frames)]
-    calib = read_calib(path.parent / "calib.txt") if (path.parent / "calib.txt").is_file() else None
-    repairs = {"events_sorted": rec.repaired} if rec.repaired else {}
-    return Dataset(path, rec.events, frames, calib, size, None, repairs, rec.imu, rec.t0_us, rec.format)
-
-
 def read_dataset(
     root: str | os.PathLike,
     *,
@@ -615,22 +602,12 @@ def read_dataset(
     sort_events: bool = False,
     require_calib: bool = True,
     cache: bool = True,
-    format: str | None = None,
 ) -> Dataset:
-    """Read an RPG-layout dataset folder, or a recording file of another format (:mod:`tracker.formats`; chosen by
-    extension or ``format``). The sensor size is taken from the first frame unless given."""
+    """Read an RPG-layout dataset folder (recordings in other formats: :func:`tracker.formats.load_dataset`). The
+    sensor size is taken from the first frame unless given."""
     root = Path(root)
-    if (format not in (None, "rpg")) or (root.is_file() and root.suffix != ".txt"):
-        return _dataset_from_recording(root, format, sensor_size, sort_events, cache)
-    if root.is_file():
-        root = root.parent
     if not root.is_dir():
         raise DatasetError(f"{root}: dataset folder not found")
-    if not (root / "events.txt").is_file():
-        from tracker.formats import detect_format
-
-        if detect_format(root) == "rosbag":
-            return _dataset_from_recording(root, "rosbag", sensor_size, sort_events, cache)
     frames = read_images_txt(root / "images.txt") if (root / "images.txt").is_file() else []
     if sensor_size is None and frames:
         h, w = frames[0].load().shape[:2]

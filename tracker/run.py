@@ -14,7 +14,8 @@ import numpy as np
 
 from eventbot.run_folder import RunFolder
 from tracker.config import TrackerConfig
-from tracker.io import DatasetError, read_dataset
+from tracker.formats import load_dataset
+from tracker.io import DatasetError
 from tracker.pipeline import track_dataset
 from tracker.tracks import write_tracks
 
@@ -60,7 +61,7 @@ def _track_into(
 ) -> dict:
     t_load = time.perf_counter()
     # any recording format (tracker.formats); the tracker does not use a calibration, so none is required
-    ds = read_dataset(dataset_dir, sort_events=sort_events, cache=cache, require_calib=False, format=fmt)
+    ds = load_dataset(dataset_dir, fmt, sort_events=sort_events, cache=cache, require_calib=False)
     load_s = time.perf_counter() - t_load
     t0, t1 = t_range
     if t0 is not None or t1 is not None:
@@ -115,9 +116,8 @@ def _track_into(
         from tracker.plots import write_figures
         from tracker.sources import tracking_inputs
 
-        inputs = tracking_inputs(
-            ds, cfg
-        )  # the events and frames the tracker saw (filtered; built from events)
+        # the events and frames the tracker saw (filtered; frames built from the events)
+        inputs = tracking_inputs(ds, cfg)
         shown = replace(ds, events=inputs.events, frames=inputs.frames)
         summary["figures"] = [str(p.name) for p in write_figures(shown, result, cfg, out_dir / "figures")]
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=float))

@@ -265,9 +265,11 @@ def test_decoded_events_are_cached_and_a_corrupt_cache_is_rebuilt(tmp_path):
     np.testing.assert_array_equal(again.events, first.events)
 
 
-def test_read_dataset_takes_a_recording_file(tmp_path):
+def test_load_dataset_takes_a_recording_file(tmp_path):
+    from tracker.formats import load_dataset
+
     write_recording(tmp_path / "r.h5", _small())
-    ds = read_dataset(tmp_path / "r.h5", cache=False)
+    ds = load_dataset(tmp_path / "r.h5", cache=False)
     assert ds.format == "hdf5" and ds.sensor_size == (64, 48) and ds.events.size == 3000 and not ds.frames
 
 

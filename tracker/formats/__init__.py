@@ -177,6 +177,37 @@ def read_recording(
     return rec
 
 
+def load_dataset(
+    path: str | os.PathLike,
+    format: str | None = None,
+    *,
+    sensor_size: tuple[int, int] | None = None,
+    sort_events: bool = False,
+    require_calib: bool = False,
+    cache: bool = True,
+):
+    """A :class:`tracker.io.Dataset` from an RPG folder (or its events.txt) or a recording of any supported format;
+    a ``calib.txt`` beside a recording file is read when present."""
+    from tracker.io import Dataset, MemoryFrame, read_calib, read_dataset
+
+    path = Path(path)
+    fmt = format or (detect_format(path) if path.exists() else None)
+    if fmt in (None, "rpg"):
+        root = path.parent if path.is_file() else path
+        return read_dataset(
+            root, sensor_size=sensor_size, sort_events=sort_events, require_calib=require_calib, cache=cache
+        )
+    rec = read_recording(path, fmt, sensor_size=sensor_size, sort=sort_events, cache=cache)
+    size = rec.sensor_size
+    if size is None:
+        size = (int(rec.events["x"].max()) + 1, int(rec.events["y"].max()) + 1) if rec.events.size else (0, 0)
+    frames = [MemoryFrame(t, img, f"{path} frame {i} (t={t:.6f} s)") for i, (t, img) in enumerate(rec.frames)]
+    calib_file = (path if path.is_dir() else path.parent) / "calib.txt"
+    calib = read_calib(calib_file) if calib_file.is_file() else None
+    repairs = {"events_sorted": rec.repaired} if rec.repaired else {}
+    return Dataset(path, rec.events, frames, calib, size, None, repairs, rec.imu, rec.t0_us, rec.format)
+
+
 def write_recording(path: str | os.PathLike, rec: Recording, format: str | None = None) -> Path:
     """Write ``rec`` as ``format`` (default: from the extension of ``path``; a path without one is an RPG folder)."""
     path = Path(path)
