@@ -40,9 +40,9 @@ def run_mission(
     with RunFolder(out, command="eventbot-mission", overwrite=overwrite, inputs=inputs) as folder:
         sinks = []
         if cfg.output.record:
-            from perception.messages import McapRecorder
+            from perception.rosbag_recording import open_recorder
 
-            sinks.append(McapRecorder(folder.path / cfg.output.record))
+            sinks.append(open_recorder(folder.path / cfg.output.record))
         try:
             sinks += watchers(cfg, folder.path, say)
             session = MissionSession(cfg, sinks=sinks, say=say, backend=backend)
@@ -105,7 +105,7 @@ def _run(session: MissionSession, out: Path, say: Callable[[str], None]) -> tupl
                 summary.update(sink.summary())
         write_run_folder(session, out, summary)
     say(
-        f"{'SUCCESS' if summary['success'] else 'FAILURE'}: {summary['reason']} (sim {session.time:.1f} s, "
+        f"{'SUCCESS' if summary['success'] else 'FAILURE'}: {summary['reason']} (sim {session.elapsed:.1f} s, "
         f"real-time factor {summary['real_time_factor']:.2f})"
     )
     return summary, stopped

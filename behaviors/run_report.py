@@ -26,8 +26,9 @@ class RunLog:
         self.t_detect = None
         self.t_arrive = None
 
-    def record(self, t: float, root, slam, backend, robot) -> None:
-        """``backend.ground_truth_pose()``: the true pose in simulation, None on a real robot."""
+    def record(self, t: float, root, slam, backend, robot, t0: float = 0.0) -> None:
+        """After a tick at robot time ``t`` (logged as ``t - t0``, the time since the start);
+        ``backend.ground_truth_pose()``: the true pose in simulation, None on a real robot."""
         bb = py_trees.blackboard.Blackboard
         truth = backend.ground_truth_pose()
         gt = np.asarray(truth, dtype=np.float64) if truth is not None else np.full(3, np.nan)
@@ -36,12 +37,12 @@ class RunLog:
         self.est.append(est)
         self.odom.append(slam.odom_at(t) if slam.T_map_odom is not None else np.full(3, np.nan))
         if self.t_detect is None and bb.get("/marker") is not None:
-            self.t_detect = t
+            self.t_detect = t - t0
         if self.t_arrive is None and bb.get("/arrived"):
-            self.t_arrive = t
+            self.t_arrive = t - t0
         self.ticks.append(
             {
-                "t": round(t, 3),
+                "t": round(t - t0, 3),
                 "branch": active_branch(root),
                 "status": root.status.name,
                 "pose": np.round(est, 4).tolist(),
@@ -56,7 +57,7 @@ def summarise(session, wall: float, cpu: float) -> dict:
     """The summary of a session that has ended (or been interrupted: ``session.reason``)."""
     cfg, target = session.config, session.target
     bb = py_trees.blackboard.Blackboard
-    sim_t = session.time
+    sim_t = session.elapsed
     s = _summary(
         session.success,
         session.reason or "not finished",

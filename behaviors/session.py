@@ -204,7 +204,8 @@ class MissionSession:
             raise
         self.cmd = (0.0, 0.0)
         self._t_cmd = -math.inf
-        self._next_tick = self._next_map = self._next_tree = self._next_progress = 0.0
+        self.t0 = self.time  # the robot clock at the start (0 in simulation; ROS time on a robot)
+        self._next_tick = self._next_map = self._next_tree = self._next_progress = self.t0
         self.done = False
         self.reason: str | None = None
         self.log = RunLog()
@@ -258,6 +259,11 @@ class MissionSession:
         return float(self.backend.time)
 
     @property
+    def elapsed(self) -> float:
+        """Robot-clock seconds since the session started."""
+        return self.time - self.t0
+
+    @property
     def root(self) -> py_trees.behaviour.Behaviour:
         return self.tree.root
 
@@ -297,7 +303,7 @@ class MissionSession:
         if fault is not None:
             self.finish(fault)
             return
-        if not cfg.task and cfg.max_sim_time is not None and t >= cfg.max_sim_time - 1e-9:
+        if not cfg.task and cfg.max_sim_time is not None and t - self.t0 >= cfg.max_sim_time - 1e-9:
             self.bt.tick()  # perception takes in the readings delivered since the last tick
             self.finish(f"max sim time {cfg.max_sim_time:g} s reached")
         self.out.write_clock(t)
@@ -305,7 +311,7 @@ class MissionSession:
     def _tick(self) -> None:
         self.bt.tick()
         t, root, cfg = self.time, self.tree.root, self.config
-        self.log.record(t, root, self.slam, self.backend, self.robot)
+        self.log.record(t, root, self.slam, self.backend, self.robot, self.t0)
         running = root.status == py_trees.common.Status.RUNNING
         if t + 1e-9 >= self._next_map and self.slam.T_map_odom is not None:
             self._next_map = t + cfg.output.map_period
@@ -322,14 +328,16 @@ class MissionSession:
             self.finish(
                 ARRIVED if ok else (bb.get("/failure_reason") or f"tree ended with {root.status.name}")
             )
-        elif cfg.max_sim_time is not None and t > cfg.max_sim_time + 30.0:  # the tree's own budget failed
+        elif (
+            cfg.max_sim_time is not None and t - self.t0 > cfg.max_sim_time + 30.0
+        ):  # the tree's budget failed
             self.finish("time budget exhausted (mission loop)")
         for sink in self.out.sinks:  # watchers (behaviors.video, behaviors.live_view) read the session
             if hasattr(sink, "on_tick"):
                 sink.on_tick(self)
 
     def progress(self) -> str:
-        return f"t={self.time:6.1f} s  explored {self.grid.explored_area():5.1f} m^2  | {active_branch(self.root) or self.root.status.name}"
+        return f"t={self.elapsed:6.1f} s  explored {self.grid.explored_area():5.1f} m^2  | {active_branch(self.root) or self.root.status.name}"
 
     def finish(self, reason: str) -> None:
         """End the session with ``reason`` (the robot stopped)."""

@@ -64,6 +64,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     s.add_argument("--gui", action="store_true", help="open pybullet's window")
     s.add_argument("--quiet", action="store_true")
+    _mission_parser(sub)
     a = sub.add_parser(
         "aruco", help="ArUco detector node: image + camera_info in; poses, markers, debug image"
     )
@@ -74,6 +75,33 @@ def _parser() -> argparse.ArgumentParser:
     a.add_argument("--image-topic", default=None, help="parameter image_topic (default /camera/image_raw)")
     a.add_argument("--camera-info-topic", default=None, help="parameter camera_info_topic")
     return p
+
+
+def _mission_parser(sub) -> None:
+    from behaviors.ros.robot import PRESETS
+
+    m = sub.add_parser(
+        "mission",
+        help="the mission tree driving a ROS 2 robot (/scan, /odom, camera in; /cmd_vel out), "
+        "with the same run folder as eventbot-mission",
+    )
+    m.add_argument("--robot", default="eventbot-sim", choices=sorted(PRESETS), help="topic and limit preset")
+    m.add_argument("--config", help="mission config file (YAML/TOML/JSON), as eventbot-mission --config")
+    m.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="set one mission config key"
+    )
+    m.add_argument(
+        "--dict", dest="dictionary", help="target dictionary, e.g. DICT_4X4_50 (required on a robot)"
+    )
+    m.add_argument("--target-id", type=int, help="target marker id (required)")
+    m.add_argument("--marker-size", type=float, help="printed marker side in m (required)")
+    m.add_argument("--max-sim-time", type=float, help="time budget in robot-clock seconds (default 300)")
+    m.add_argument("--node-name", default="eventbot_mission")
+    m.add_argument("--out", default="out/ros_mission", help="run folder (default: out/ros_mission)")
+    m.add_argument(
+        "--overwrite", action="store_true", help="replace --out even if it is not an eventbot run folder"
+    )
+    m.add_argument("--quiet", action="store_true")
 
 
 def main(argv=None) -> int:
@@ -88,7 +116,45 @@ def main(argv=None) -> int:
         return 1
     if a.command == "aruco":
         return run("eventbot-ros", lambda: _aruco(a, ros_args))
+    if a.command == "mission":
+        return run("eventbot-ros", lambda: _mission(a, ros_args))
     return run("eventbot-ros", lambda: _sim(a, ros_args))
+
+
+def _mission(a: argparse.Namespace, ros_args: list[str]) -> int:
+    """The mission over ROS 2: the config resolved before rclpy starts (a bad key is a usage error), then the
+    robot's parameters declared on the node, then the same run_mission as eventbot-mission."""
+    from behaviors.config import load_mission_config
+    from eventbot.configs import parse_set
+
+    overrides = parse_set(a.set)
+    flags = {"target.dictionary": a.dictionary, "target.id": a.target_id, "target.marker_size": a.marker_size,
+             "max_sim_time": a.max_sim_time}  # fmt: skip
+    overrides.update({k: v for k, v in flags.items() if v is not None})
+    cfg = load_mission_config(a.config, overrides)
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    from behaviors.mission import run_mission
+    from behaviors.ros.robot import RosBackend, declare_parameters, preset, tree_limits
+    from perception.ros.msgs import ros_environment
+
+    ros_environment(localhost=False)  # a real robot is on the network; the environment can still restrict it
+    # SIGINT / SIGTERM stay the project's (eventbot.cli.run): the run folder is written before the node ends
+    rclpy.init(args=["eventbot-ros", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node(a.node_name)
+    try:
+        robot = declare_parameters(node, preset(a.robot))
+        backend = RosBackend(node, robot)
+        say = None if a.quiet else lambda s: print(s, flush=True)
+        summary = run_mission(
+            tree_limits(cfg, robot), a.out, progress=say, overwrite=a.overwrite, backend=backend
+        )
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    print(f"run folder: {a.out}")
+    return 0 if summary["success"] else 1
 
 
 def _aruco(a: argparse.Namespace, ros_args: list[str]) -> int:
