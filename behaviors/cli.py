@@ -122,10 +122,11 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument(
         "--record",
         nargs="?",
-        const="mission.mcap",
-        metavar="FILE",
-        help="also write the run as an MCAP file of ROS 2 topics in the run folder (default name mission.mcap; "
-        "opens in Foxglove; needs the mcap packages of the [ros] extra, not ROS itself)",
+        const="mission_bag",
+        metavar="NAME",
+        help="also write the run's ROS 2 topics into the run folder as a ROS 2 bag folder NAME (default "
+        "mission_bag; metadata.yaml, MCAP storage, offered QoS; ros2 bag play, rosbags and Foxglove read it); "
+        "a NAME ending in .mcap writes one plain MCAP file instead (needs the [ros] extra's mcap packages)",
     )
     _watch_arguments(p, d)
     p.add_argument("--out", default="out/mission", help="run folder (default: out/mission)")

@@ -25,7 +25,16 @@ from perception.errors import PerceptionError
 from perception.message_definitions import message_types, schema_text
 from perception.readings import SensorBatch
 
-__all__ = ["McapRecorder", "MessageSink", "Fanout", "TOPICS", "Frames", "schema_text", "message_types"]
+__all__ = [
+    "McapRecorder",
+    "MessageSink",
+    "Fanout",
+    "TOPICS",
+    "Frames",
+    "OdometryNoise",
+    "schema_text",
+    "message_types",
+]
 
 
 class RecordingError(PerceptionError):
@@ -47,6 +56,7 @@ TOPICS: dict[str, str] = {
     "/aruco/markers": "visualization_msgs/msg/MarkerArray",
     "/mission/tree": "std_msgs/msg/String",
     "/camera/events": "sensor_msgs/msg/Image",
+    "/event_camera/events": "event_camera_msgs/msg/EventPacket",  # the events themselves (bags only)
     "/tracker/features": "visualization_msgs/msg/ImageMarker",
     "/cmd_vel": "geometry_msgs/msg/Twist",
 }
@@ -189,17 +199,22 @@ def camera_info_msg(
     }
 
 
-def scan_msg(scan, frame_id: str, scan_time: float = 0.0) -> dict:
-    """sensor_msgs/LaserScan of a reading with ``t, angles, ranges, range_min, range_max`` (evenly spaced)."""
+def scan_msg(scan, frame_id: str, scan_time: float | None = None) -> dict:
+    """sensor_msgs/LaserScan of a reading with ``t, angles, ranges, range_min, range_max`` (evenly spaced).
+
+    ``scan_time``: s between scans (default: the reading's ``scan_time``, 0 when it has none, i.e. unknown);
+    ``time_increment``: s between beams of a lidar that turns once per scan, ``scan_time * angle_increment /
+    2 pi`` (the simulator casts all beams at the stamp; see docs/ros.md)."""
     a = np.asarray(scan.angles, dtype=np.float64)
     inc = float(a[1] - a[0]) if a.size > 1 else 0.0
+    period = float(getattr(scan, "scan_time", 0.0) if scan_time is None else scan_time)
     return {
         "header": header(scan.t, frame_id),
         "angle_min": float(a[0]) if a.size else 0.0,
         "angle_max": float(a[-1]) if a.size else 0.0,
         "angle_increment": inc,
-        "time_increment": 0.0,
-        "scan_time": float(scan_time),
+        "time_increment": period * abs(inc) / (2 * math.pi),
+        "scan_time": period,
         "range_min": float(scan.range_min),
         "range_max": float(scan.range_max),
         "ranges": _typed_array("f", np.asarray(scan.ranges, dtype=np.float32)),
@@ -207,8 +222,94 @@ def scan_msg(scan, frame_id: str, scan_time: float = 0.0) -> dict:
     }
 
 
-def odom_msg(odom, frames: Frames = Frames()) -> dict:
-    """nav_msgs/Odometry of a reading with ``t, x, y, yaw, v, w`` (pose in the odom frame, twist in the base)."""
+#: Variance of what wheel odometry does not measure (z, roll, pitch and their rates): large, not zero, as
+#: robot_localization asks; filters in 2-D mode ignore it.
+UNOBSERVED = 1e6
+
+
+@dataclass(frozen=True)
+class OdometryNoise:
+    """The wheel-odometry noise model behind the covariances of ``/odom``: at every update (``1 / rate_hz``) each
+    wheel's travel has Gaussian slip (``slip_std`` x the travel) and the encoder's quantisation (one tick,
+    ``2 pi r / ticks_per_rev``, rounded at both ends of the update: variance ``q**2 / 6``). Defaults: the
+    simulator's Kobuki (``sim.sensors.OdometryConfig``, ``sim.robot.RobotConfig``; a test keeps them equal)."""
+
+    rate_hz: float = 50.0
+    ticks_per_rev: float = 2578.33
+    slip_std: float = 0.01
+    wheel_radius: float = 0.035  # m
+    wheel_separation: float = 0.23  # m
+
+    def increment_covariance(self, v: float, w: float, quantisation: bool = True) -> np.ndarray:
+        """2 x 2 covariance of one update's travel (m) and turn (rad) at speeds ``v``, ``w``: the two wheels'
+        independent errors through ``travel = (r + l) / 2``, ``turn = (r - l) / separation``."""
+        dt, half = 1.0 / self.rate_hz, self.wheel_separation / 2
+        q = 2 * math.pi * self.wheel_radius / self.ticks_per_rev
+        var = [
+            (self.slip_std * (v + s * w * half) * dt) ** 2 + (q * q / 6 if quantisation else 0.0)
+            for s in (1, -1)
+        ]
+        J = np.array([[0.5, 0.5], [1 / self.wheel_separation, -1 / self.wheel_separation]])  # (right, left)
+        return J @ np.diag(var) @ J.T
+
+    def twist_covariance(self, v: float, w: float) -> list[float]:
+        """6 x 6 row-major twist covariance: ``v`` and ``w`` from one update's wheel travel; no sideways motion
+        (lateral slip is not in the model: ``vy`` gets ``v``'s variance, so the matrix stays positive definite);
+        the rest unobserved."""
+        C = self.increment_covariance(v, w) * self.rate_hz**2
+        out = np.diag([C[0, 0], C[0, 0], UNOBSERVED, UNOBSERVED, UNOBSERVED, C[1, 1]])
+        out[0, 5] = out[5, 0] = C[0, 1]
+        return out.reshape(-1).tolist()
+
+
+class OdometryCovariance:
+    """The pose covariance of dead reckoning (x, y, yaw), propagated to first order over the odometry readings
+    (one update each): slip accumulates; the encoder quantisation does not (tick counts are absolute), it adds
+    one update's quantisation variance at every reading (so even the start has a non-zero covariance)."""
+
+    def __init__(self, noise: OdometryNoise = OdometryNoise()):
+        self.noise = noise
+        self.P = np.zeros((3, 3))
+        self._started = False
+
+    def update(self, odom) -> list[float]:
+        """The 6 x 6 row-major pose covariance after reading ``odom`` (``v``, ``w``, ``yaw``)."""
+        if self._started:
+            dt = 1.0 / self.noise.rate_hz
+            v, w = float(odom.v), float(odom.w)
+            ds, yaw = v * dt, float(odom.yaw) - float(odom.w) * dt / 2
+            c, s = math.cos(yaw), math.sin(yaw)
+            F = np.array([[1.0, 0.0, -ds * s], [0.0, 1.0, ds * c], [0.0, 0.0, 1.0]])
+            G = np.array([[c, 0.0], [s, 0.0], [0.0, 1.0]])
+            Q = self.noise.increment_covariance(v, w, quantisation=False)
+            self.P = F @ self.P @ F.T + G @ Q @ G.T
+        self._started = True
+        ds, dth = np.diag(self.noise.increment_covariance(0.0, 0.0))
+        return pose_covariance(self.P + np.diag([ds, ds, dth]))
+
+
+def pose_covariance(P: np.ndarray) -> list[float]:
+    """6 x 6 row-major pose covariance of a planar (x, y, yaw) covariance; z, roll and pitch unobserved."""
+    out = np.diag([0.0, 0.0, UNOBSERVED, UNOBSERVED, UNOBSERVED, 0.0])
+    idx = np.array([0, 1, 5])
+    out[np.ix_(idx, idx)] = P
+    return out.reshape(-1).tolist()
+
+
+def odom_msg(
+    odom,
+    frames: Frames = Frames(),
+    noise: OdometryNoise = OdometryNoise(),
+    covariance: list[float] | None = None,
+) -> dict:
+    """nav_msgs/Odometry of a reading with ``t, x, y, yaw, v, w`` (pose in the odom frame, twist in the base).
+
+    Covariances from ``noise``: the twist's of one update; the pose's ``covariance`` (6 x 6 row-major, as
+    :class:`OdometryCovariance` propagates it; default: one update's, for a reading on its own)."""
+    if covariance is None:
+        C = noise.increment_covariance(float(odom.v), float(odom.w))
+        P = np.array([[C[0, 0], 0.0, 0.0], [0.0, C[0, 0], 0.0], [0.0, 0.0, C[1, 1]]])
+        covariance = pose_covariance(P)
     return {
         "header": header(odom.t, frames.odom),
         "child_frame_id": frames.base,
@@ -217,14 +318,14 @@ def odom_msg(odom, frames: Frames = Frames()) -> dict:
                 "position": {"x": float(odom.x), "y": float(odom.y), "z": 0.0},
                 "orientation": yaw_quaternion(float(odom.yaw)),
             },
-            "covariance": [0.0] * 36,
+            "covariance": list(covariance),
         },
         "twist": {
             "twist": {
                 "linear": {"x": float(odom.v), "y": 0.0, "z": 0.0},
                 "angular": {"x": 0.0, "y": 0.0, "z": float(odom.w)},
             },
-            "covariance": [0.0] * 36,
+            "covariance": noise.twist_covariance(float(odom.v), float(odom.w)),
         },
     }
 
@@ -301,6 +402,35 @@ def event_frame(events: np.ndarray, width: int, height: int) -> np.ndarray:
     return img
 
 
+def event_packet_msg(
+    events: np.ndarray, width: int, height: int, t: float, frame_id: str, seq: int = 0
+) -> dict:
+    """event_camera_msgs/EventPacket of events (:data:`tracker.events.EVENT_DTYPE`) in EVT 3.0 (``evt3``, as
+    the ros-event-camera Metavision driver publishes): sensor time in microseconds = sim time, ``time_base`` 0;
+    the header stamp is the first event's time (``t`` for an empty packet). Each packet starts with the full
+    time and row, so it decodes on its own (the 24-bit sensor time wraps every 16.8 s, as the sensor's)."""
+    from tracker.formats.prophesee import encode_evt3
+
+    ev = np.asarray(events)
+    first, data = float(t), b""
+    if ev.size:
+        t_us = np.round(ev["t"] * 1e6).astype(np.int64)
+        order = np.argsort(t_us, kind="stable") if np.any(np.diff(t_us) < 0) else slice(None)
+        t_us, ev = t_us[order], ev[order]
+        data = encode_evt3(t_us, ev["x"], ev["y"], (ev["p"] > 0).astype(np.int64))
+        first = int(t_us[0]) * 1e-6
+    return {
+        "header": header(first, frame_id),
+        "height": int(height),
+        "width": int(width),
+        "seq": int(seq),
+        "time_base": 0,
+        "encoding": "evt3",
+        "is_bigendian": False,
+        "events": data,
+    }
+
+
 def features_msg(positions: np.ndarray, t: float, frame_id: str, radius: float = 3.0) -> dict:
     """visualization_msgs/ImageMarker (POINTS) of tracked feature positions (K x 2 pixels)."""
     pts = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
@@ -325,10 +455,23 @@ def features_msg(positions: np.ndarray, t: float, frame_id: str, radius: float =
 class MessageSink:
     """Turns the project's readings into topic messages; subclasses deliver them (:meth:`emit`)."""
 
-    def __init__(self, frames: Frames = Frames()):
+    #: whether :meth:`write_events` also writes the events themselves (``/event_camera/events``)
+    event_packets = False
+
+    def __init__(self, frames: Frames = Frames(), odometry_noise: OdometryNoise = OdometryNoise()):
         self.frames = frames
         self.marker_size = 0.1
         self.counts: Counter[str] = Counter()
+        self.odometry_noise = odometry_noise
+
+    @property
+    def odometry_noise(self) -> OdometryNoise:
+        """The noise model of the odometry covariances (setting it restarts the pose covariance)."""
+        return self._odom_cov.noise
+
+    @odometry_noise.setter
+    def odometry_noise(self, noise: OdometryNoise) -> None:
+        self._odom_cov = OdometryCovariance(noise)
 
     def emit(self, topic: str, msg: dict, t: float) -> None:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -371,7 +514,8 @@ class MessageSink:
     def write_odom(self, reading) -> None:
         """Odometry and the odom -> base_link transform."""
         f = self.frames
-        self._out("/odom", odom_msg(reading, f), reading.t)
+        cov = self._odom_cov.update(reading)
+        self._out("/odom", odom_msg(reading, f, self._odom_cov.noise, cov), reading.t)
         T = se2_transform(reading.x, reading.y, reading.yaw)
         self._out("/tf", tf_msg([transform(T, reading.t, f.odom, f.base)]), reading.t)
 
@@ -394,8 +538,13 @@ class MessageSink:
         self._out("/mission/tree", string_msg(text), t)
 
     def write_events(self, events: np.ndarray, width: int, height: int, t: float) -> None:
-        """An event frame (ON/OFF events coloured) of the event camera, in its frame."""
+        """An event frame (ON/OFF events coloured) of the event camera, in its frame; with
+        :attr:`event_packets`, the events too (an EventPacket, :func:`event_packet_msg`)."""
         self._out("/camera/events", image_msg(event_frame(events, width, height), t, self.frames.events), t)
+        if self.event_packets:
+            topic = "/event_camera/events"
+            msg = event_packet_msg(events, width, height, t, self.frames.events, self.counts[topic])
+            self._out(topic, msg, t)
 
     def write_features(self, positions: np.ndarray, t: float) -> None:
         """Tracked feature positions (pixels of the event camera)."""
@@ -425,6 +574,15 @@ class Fanout:
     def marker_size(self, v: float) -> None:
         for s in self.sinks:
             s.marker_size = v
+
+    @property
+    def odometry_noise(self) -> OdometryNoise:
+        return self.sinks[0].odometry_noise if self.sinks else OdometryNoise()
+
+    @odometry_noise.setter
+    def odometry_noise(self, noise: OdometryNoise) -> None:
+        for s in self.sinks:
+            s.odometry_noise = noise
 
     def __getattr__(self, name: str) -> Callable:
         if not name.startswith("write_"):

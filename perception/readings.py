@@ -36,6 +36,7 @@ class LidarScan:
     range_min: float
     range_max: float
     T_base_lidar: np.ndarray = field(default_factory=lambda: np.eye(4))  # 4 x 4 mount on the base
+    scan_time: float = 0.0  # s between scans (1 / rate); 0: unknown
 
 
 @dataclass(frozen=True)

@@ -305,7 +305,15 @@ class Lidar:
         valid = np.isfinite(r) & (r >= c.range_min)
         out = np.where(valid, np.clip(r + noise, c.range_min, c.range_max), r)
         out[np.isfinite(r) & (r < c.range_min)] = -np.inf
-        return LidarScan(t, self.angles.copy(), out, c.range_min, c.range_max, self.T_base_lidar.copy())
+        return LidarScan(
+            t,
+            self.angles.copy(),
+            out,
+            c.range_min,
+            c.range_max,
+            self.T_base_lidar.copy(),
+            scan_time=1.0 / c.rate_hz,
+        )
 
 
 class WheelOdometry:
