@@ -252,7 +252,10 @@ def test_cmd_vel_moves_the_robot(static):
 
     probe.spin_until(lambda: probe.sim_time >= t_start + 1.5, "1.5 s of driving", teleop)
     # commands time out after 0.6 s (kobuki_node); then the base decelerates at 0.5 m/s^2
-    probe.spin_until(lambda: probe.sim_time >= t_start + 3.0, "the robot to stop")
+    # the odometry of 3 s after the start (on a loaded machine the probe's topics are taken in at different paces)
+    probe.spin_until(
+        lambda: _secs(probe.msgs["/odom"][-1].header.stamp) >= t_start + 3.0, "the robot to stop"
+    )
     odom = probe.msgs["/odom"][-1]
     dx = odom.pose.pose.position.x - x0
     assert 0.3 < dx < 0.8, dx  # ~0.3 m/s for 1.5 s + the timeout, less the ramps
