@@ -36,8 +36,11 @@ class CameraModel:
 
     def __post_init__(self) -> None:
         K = np.array(self.K, dtype=np.float64)
-        if K.shape != (3, 3) or not np.all(np.isfinite(K)):
+        if K.shape != (3, 3):
             raise CameraError(f"CameraModel: K must be a finite 3x3 matrix, got shape {K.shape}")
+        if not np.all(np.isfinite(K)):
+            bad = "NaN" if np.isnan(K).any() else "infinite values"
+            raise CameraError(f"CameraModel: K must be a finite 3x3 matrix, it holds {bad}")
         if K[0, 0] <= 0 or K[1, 1] <= 0:
             raise CameraError(f"CameraModel: focal lengths must be positive, got fx={K[0, 0]}, fy={K[1, 1]}")
         if K[1, 0] != 0 or K[2, 0] != 0 or K[2, 1] != 0 or K[2, 2] != 1:

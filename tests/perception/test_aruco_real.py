@@ -203,7 +203,7 @@ def test_a_calibration_full_of_nan_is_named(tmp_path):
     fs.write("camera_matrix", np.full((3, 3), np.nan))
     fs.write("distortion_coefficients", np.full((1, 5), np.nan))
     fs.release()
-    with pytest.raises(ValueError, match=r"nan_camera.yml: .*(NaN|finite)"):
+    with pytest.raises(ValueError, match=r"nan_camera.yml: .*it holds NaN"):
         load_camera(calib)
 
 
