@@ -9,6 +9,11 @@ command's measured duration, then classify ``--out``:
 - ``earlier``: byte for byte the earlier result;
 - ``new``: the new run's complete folder (the same file names as a reference run with the new parameters, with the
   run-folder marker saying ``complete``; timings inside the files differ between runs, so names are compared);
+- ``stopped``: a folder the killed run committed on its way out, marked ``interrupted`` or ``terminated`` (the
+  mission writes its summary with the reason when stopped);
+
+A folder counts as written by the killed run when every file in it is newer than the run's start (the earlier
+result is copied with its files' older times).
 - ``mixed``: anything else (the failure this benchmark looks for).
 
 Also counted: exit statuses, and staging folders left beside ``--out`` (only SIGKILL can leave one; the next run
@@ -79,32 +84,54 @@ def run_once(argv: list[str], out: Path) -> tuple[int, float]:
     return p.returncode, time.perf_counter() - t0
 
 
-def classify(out: Path, earlier: dict[str, bytes], new_names: set[str]) -> str:
+def classify(out: Path, earlier: dict[str, bytes], new_names: set[str], started: float) -> tuple[str, str]:
+    """("earlier" | "new" | "stopped" | "mixed", what is wrong with a mix). ``started``: when the killed run began;
+    the earlier result's files were copied with their older times, so a file's mtime tells which run wrote it."""
     now = snapshot(out)
     if now == earlier:
-        return "earlier"
+        return "earlier", ""
     marker = now.get(MARKER)
-    if set(now) == new_names and marker is not None and b'"complete"' in marker:
-        return "new"
-    return "mixed"
+    old = sorted(n for n in now if (out / n).stat().st_mtime < started)
+    fresh = marker is not None and not old  # every file written by the killed run, marker included
+    if fresh and b'"complete"' in marker and set(now) == new_names:
+        return "new", ""
+    if fresh and (b'"terminated"' in marker or b'"interrupted"' in marker):
+        return (
+            "stopped",
+            "",
+        )  # a run that writes its folder when stopped (the mission: summary with the reason)
+    return (
+        "mixed",
+        f"marker {marker[:60] if marker else None}; files of the earlier run {old[:3]}; {len(now)} files",
+    )
 
 
 def leftovers(out: Path) -> int:
     return sum(1 for p in out.parent.glob(f".{out.name}.*") if p.is_dir())
 
 
-def kill_one(argv: list[str], out: Path, sig: int, delay: float) -> int:
-    p = subprocess.Popen([*argv, "--out", str(out)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def kill_one(argv: list[str], out: Path, sig: int, delay: float) -> tuple[int, float]:
+    started = time.time()
+    p = subprocess.Popen(
+        [*argv, "--out", str(out)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        preexec_fn=_default_sigint,  # a shell's background job inherits SIGINT ignored; a user's Ctrl-C is not
+    )
     try:
         p.wait(timeout=delay)
     except subprocess.TimeoutExpired:
         p.send_signal(sig)
     try:
-        return p.wait(timeout=120)
+        return p.wait(timeout=120), started
     except subprocess.TimeoutExpired:
         p.kill()  # this process only: it ignored the signal for two minutes
         p.wait()
-        return -999
+        return -999, started
 
 
 def bench(cmd: Command, work: Path, runs: int, rng: random.Random) -> list[dict]:
@@ -114,7 +141,8 @@ def bench(cmd: Command, work: Path, runs: int, rng: random.Random) -> list[dict]
     earlier, new_names = snapshot(ref_old), set(snapshot(ref_new))
     rows = []
     for sig_name, sig in SIGNALS.items():
-        counts = {"earlier": 0, "new": 0, "mixed": 0}
+        counts = {"earlier": 0, "new": 0, "stopped": 0, "mixed": 0}
+        mixes: list[str] = []
         statuses: dict[str, int] = {}
         left = 0
         for _ in range(runs):
@@ -124,9 +152,12 @@ def bench(cmd: Command, work: Path, runs: int, rng: random.Random) -> list[dict]
             shutil.rmtree(out, ignore_errors=True)
             shutil.copytree(ref_old, out)
             delay = rng.uniform(0.0, 1.1 * duration)
-            status = kill_one(cmd.new, out, sig, delay)
+            status, started = kill_one(cmd.new, out, sig, delay)
             statuses[str(status)] = statuses.get(str(status), 0) + 1
-            counts[classify(out, earlier, new_names)] += 1
+            kind, detail = classify(out, earlier, new_names, started)
+            counts[kind] += 1
+            if detail:
+                mixes.append(f"t={delay:.2f}s: {detail}")
             left += leftovers(out)
         rows.append(
             {
@@ -137,6 +168,7 @@ def bench(cmd: Command, work: Path, runs: int, rng: random.Random) -> list[dict]
                 "exit_statuses": statuses,
                 "staging_left": left,
                 "full_run_s": round(duration, 2),
+                "mixes": mixes,
             }
         )
     return rows
@@ -161,15 +193,16 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for name in args.commands.split(","):
         rows += bench(cmds[name], args.work, args.runs, rng)
-    print(
-        f"{'command':9} {'signal':8} {'runs':>4} {'earlier':>7} {'new':>4} {'mixed':>5} {'left':>4}  exit statuses"
-    )
+    head = f"{'command':9} {'signal':8} {'runs':>4} {'earlier':>7} {'new':>4} {'stopped':>7} {'mixed':>5} {'left':>4}"
+    print(head + "  exit statuses")
     for r in rows:
         print(
-            f"{r['command']:9} {r['signal']:8} {r['runs']:4d} {r['earlier']:7d} {r['new']:4d} {r['mixed']:5d} "
-            f"{r['staging_left']:4d}  {r['exit_statuses']}"
+            f"{r['command']:9} {r['signal']:8} {r['runs']:4d} {r['earlier']:7d} {r['new']:4d} {r['stopped']:7d} "
+            f"{r['mixed']:5d} {r['staging_left']:4d}  {r['exit_statuses']}"
         )
-    total = {k: sum(r[k] for r in rows) for k in ("runs", "earlier", "new", "mixed")}
+        for m in r["mixes"]:
+            print(f"    mixed: {m}")
+    total = {k: sum(r[k] for r in rows) for k in ("runs", "earlier", "new", "stopped", "mixed")}
     print(json.dumps({"data": "simulated", "seed": args.seed, "rows": rows, "total": total}))
     return 0 if total["mixed"] == 0 else 1
 
