@@ -94,7 +94,7 @@ def check_video_settings(name: str, speedup: float, fps: float) -> None:
 class OutputConfig:
     progress_period: float = 10.0  # s of sim time between progress lines
     max_overlays: int = 12  # detection overlay frames in the run folder
-    record: str | None = None  # MCAP file name in the run folder (ROS 2 topics, opens in Foxglove), or None
+    record: str | None = None  # ROS 2 bag folder name in the run folder (NAME.mcap: one MCAP file), or None
     map_period: float = 1.0  # s of sim time between map messages to the sinks
     tree_period: float = 0.5  # s of sim time between tree snapshots to the sinks
     video: str | None = None  # MP4 file name in the run folder (behaviors.video), or None

@@ -3,8 +3,9 @@
 :func:`run_mission` builds a :class:`~behaviors.session.MissionSession` from the config, steps it every
 ``robot.control_dt`` of sim time until the task ends (or Ctrl-C), and writes the run folder
 (:mod:`behaviors.run_report`): summary, resolved config, tick log, tree, map, overlays, event-camera outputs and,
-with ``output.record``, an MCAP recording of the run's ROS 2 topics. The folder follows the project's run-folder
-contract (:mod:`eventbot.run_folder`): complete or not there, never mixed with an earlier run's files.
+with ``output.record``, a ROS 2 bag of the run's topics (:mod:`perception.rosbag_recording`). The folder follows
+the project's run-folder contract (:mod:`eventbot.run_folder`): complete or not there, never mixed with an earlier
+run's files.
 """
 
 from __future__ import annotations
