@@ -6,7 +6,7 @@ import argparse
 import sys
 
 from eventbot.arguments import image_size
-from eventbot.cli import add_version, run
+from eventbot.cli import EXIT_SIGINT, EXIT_SIGTERM, add_version, run
 from perception.ros import INSTALL_HINT, available
 
 
@@ -114,11 +114,11 @@ def main(argv=None) -> int:
     if not available():
         print(f"eventbot-ros: {INSTALL_HINT}", file=sys.stderr)
         return 1
-    if a.command == "aruco":
-        return run("eventbot-ros", lambda: _aruco(a, ros_args))
-    if a.command == "mission":
-        return run("eventbot-ros", lambda: _mission(a, ros_args))
-    return run("eventbot-ros", lambda: _sim(a, ros_args))
+    body = {"aruco": _aruco, "mission": _mission, "sim": _sim}[a.command]
+    rc = run("eventbot-ros", lambda: body(a, ros_args))
+    # a node stopped by Ctrl-C or SIGTERM (what ros2 launch sends) has ended cleanly, its run folder written:
+    # status 0, as ROS 2 nodes do
+    return 0 if rc in (EXIT_SIGINT, EXIT_SIGTERM) else rc
 
 
 def _mission(a: argparse.Namespace, ros_args: list[str]) -> int:

@@ -96,6 +96,7 @@ def run_sim_node(
     from geometry_msgs.msg import Twist
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.parameter import Parameter
+    from rclpy.signals import SignalHandlerOptions
 
     from behaviors.session import MissionSession
     from perception.messages import McapRecorder
@@ -104,7 +105,9 @@ def run_sim_node(
     say = say or (lambda s: None)
     recorder = McapRecorder(record) if record else None
     ros_environment()
-    rclpy.init(args=args)
+    # SIGINT / SIGTERM are the project's (eventbot.cli.run raises them as exceptions in this thread between two
+    # steps), not rclpy's, which shut the context down under a running callback (an RCLError)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     # the node is the clock: its own stamps are sim time by construction, not from a /clock subscription
     node = rclpy.create_node(node_name, parameter_overrides=[Parameter("use_sim_time", value=False)])
     sinks: list[MessageSink] = [RosSink(node)]
@@ -142,8 +145,8 @@ def run_sim_node(
             session.step(cfg.clock_dt)
             _pace(wall0, session.time, cfg.real_time_factor)
         reason = session.reason if session.done else "interrupted"  # rclpy's signal handler ended the context
-    except (KeyboardInterrupt, ExternalShutdownException):  # Ctrl-C / SIGTERM
-        reason = "interrupted"
+    except (KeyboardInterrupt, ExternalShutdownException) as exc:  # Ctrl-C / SIGTERM (eventbot.signals)
+        reason = getattr(exc, "reason", "interrupted")
     finally:
         if session is not None:
             session.close()

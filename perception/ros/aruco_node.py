@@ -169,15 +169,22 @@ class ArucoNode(Node):
 
 
 def run_aruco_node(name: str = "aruco", args: list[str] | None = None, overrides: dict | None = None) -> int:
-    """Spin an :class:`ArucoNode` until Ctrl-C. ``overrides``: parameter values (as ``-p name:=value`` would)."""
+    """Spin an :class:`ArucoNode` until Ctrl-C or SIGTERM. ``overrides``: parameter values (as ``-p name:=value``
+    would)."""
+    from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
+    from rclpy.signals import SignalHandlerOptions
 
     ros_environment()
-    rclpy.init(args=args)
+    # SIGINT / SIGTERM raise in this thread (eventbot.cli.run) between two callbacks, not inside one
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     params = [Parameter(k, value=v) for k, v in (overrides or {}).items()]
     node = ArucoNode(name, parameter_overrides=params)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
     try:
-        rclpy.spin(node)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)  # returns to Python often, so a signal is taken promptly
     except (KeyboardInterrupt, ExternalShutdownException):  # Ctrl-C / SIGTERM
         pass
     finally:

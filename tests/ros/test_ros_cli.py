@@ -69,3 +69,37 @@ def test_bad_aruco_parameters_are_usage_errors(monkeypatch, capsys, argv, said):
     err = capsys.readouterr().err
     assert err.startswith("eventbot-ros: error: ") and said in err
     assert "Traceback" not in err
+
+
+@pytest.mark.parametrize("attempt", range(3))
+def test_sigterm_ends_the_sim_node_cleanly(tmp_path, attempt):
+    """SIGTERM (what ros2 launch and container runtimes send) while the node steps and publishes: status 0,
+    no traceback, and its recording closed (readable)."""
+    import os
+    import signal
+    import time
+
+    env = dict(
+        os.environ,
+        ROS_DOMAIN_ID=str(20 + (os.getpid() + attempt) % 70),
+        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+    )
+    rec = tmp_path / "run.mcap"
+    cmd = [sys.executable, "-m", "behaviors.ros.cli", "sim", "--rate", "0", "--camera-size", "160x120",
+           "--record", str(rec)]  # fmt: skip
+    proc = subprocess.Popen(
+        cmd, env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
+    try:
+        for line in proc.stdout:
+            if line.startswith("eventbot-ros sim:"):  # stepping from now on
+                break
+        time.sleep(0.5 + 0.3 * attempt)
+        proc.send_signal(signal.SIGTERM)
+        out = proc.communicate(timeout=60)[0]
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, out
+    assert "Traceback" not in out and "RCLError" not in out, out
+    assert "terminated at t =" in out
+    assert rec.stat().st_size > 0
