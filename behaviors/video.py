@@ -3,10 +3,10 @@
 Each frame (1280 x 720) shows the top-down map (occupancy grid, frontier cells, the trajectories by SLAM and
 ground truth, the lidar scan, the planned path, the frontier or standoff goal, the marker estimate and the true
 marker), the camera image with its detections and their axes, the DAVIS events and tracked features (with
-``--event-camera``), the tree's active branch and the sim time. Frames are drawn with OpenCV (about a
-millisecond each at 640 x 480; matplotlib's map plot takes ~100 ms) and piped to an ``ffmpeg`` process
-(imageio-ffmpeg, BSD-2-Clause; the ffmpeg executable it ships is GPL and runs as a separate program, never
-linked into this one), so encoding runs beside the mission on another core.
+``--event-camera``), the tree's active branch and the sim time. Frames are drawn with OpenCV (~7 ms of CPU a
+frame with the 640 x 480 camera, 12 s into the default mission; the run folder's matplotlib map plot alone takes
+~350 ms) and piped to an ``ffmpeg`` process (imageio-ffmpeg, BSD-2-Clause; the ffmpeg executable it ships is GPL and
+runs as a separate program, never linked into this one), so encoding runs beside the mission on another core.
 
 Frames are taken at fixed sim times (``k * speedup / fps``): a tick later than one of them draws the state of
 that tick, and a tick that passes several repeats its frame, so the video's clock is the sim clock sped up.
@@ -46,6 +46,17 @@ class VideoError(BehaviorsError):
     """The video cannot be written (bad settings, or the encoder failed)."""
 
 
+_BLANKS: dict[tuple[int, int], np.ndarray] = {}
+
+
+def _blank(h: int, w: int) -> np.ndarray:
+    """A fresh ``h`` x ``w`` panel of the background colour (a copy of a cached one: ``np.full`` with a colour
+    takes ~1.7 ms a frame, a copy ~0.3 ms)."""
+    if (h, w) not in _BLANKS:
+        _BLANKS[(h, w)] = np.full((h, w, 3), BG, dtype=np.uint8)
+    return _BLANKS[(h, w)].copy()
+
+
 def _text(img, s: str, org, scale: float = 0.5, color=WHITE, thick: int = 1) -> None:
     cv2.putText(img, s, org, FONT, scale, (0, 0, 0), thick + 2, cv2.LINE_AA)
     cv2.putText(img, s, org, FONT, scale, color, thick, cv2.LINE_AA)
@@ -76,13 +87,16 @@ def draw_map(grid, s: MissionState, est: np.ndarray, gt: np.ndarray, scan_xy, tr
     rows, cols = grid.logodds.shape
     scale = min(MAP_SIZE / rows, MAP_SIZE / cols)
     frame = MapFrame(grid, scale)
-    panel = np.full((MAP_SIZE, MAP_SIZE, 3), BG, dtype=np.uint8)
+    panel = _blank(MAP_SIZE, MAP_SIZE)
     g = _grid_image(grid, scale)
     gh, gw = min(g.shape[0], MAP_SIZE), min(g.shape[1], MAP_SIZE)
     panel[:gh, :gw] = g[:gh, :gw]
     if scan_xy is not None and len(scan_xy):
-        for p in frame.pixels(scan_xy).astype(np.int32):
-            cv2.circle(panel, (int(p[0]), int(p[1])), 1, SCAN, -1)
+        uv = np.round(frame.pixels(scan_xy)).astype(np.intp)
+        for du, dv in ((0, 0), (1, 0), (0, 1), (1, 1)):  # 2 x 2 pixels a point
+            u, v = uv[:, 0] + du, uv[:, 1] + dv
+            ok = (u >= 0) & (u < MAP_SIZE) & (v >= 0) & (v < MAP_SIZE)
+            panel[v[ok], u[ok]] = SCAN
     for traj, color in ((gt, GT), (est, SLAM)):
         pts = traj[np.all(np.isfinite(traj), axis=1)]
         if len(pts) > 1:
@@ -108,8 +122,8 @@ def _fit(img: np.ndarray, w: int, h: int) -> np.ndarray:
     """``img`` scaled to fit ``w`` x ``h`` (aspect kept), centred on the background."""
     ih, iw = img.shape[:2]
     s = min(w / iw, h / ih)
-    small = cv2.resize(img, (max(1, round(iw * s)), max(1, round(ih * s))), interpolation=cv2.INTER_AREA)
-    out = np.full((h, w, 3), BG, dtype=np.uint8)
+    small = cv2.resize(img, (max(1, round(iw * s)), max(1, round(ih * s))), interpolation=cv2.INTER_LINEAR)
+    out = _blank(h, w)
     y0, x0 = (h - small.shape[0]) // 2, (w - small.shape[1]) // 2
     out[y0 : y0 + small.shape[0], x0 : x0 + small.shape[1]] = small
     return out
@@ -120,7 +134,7 @@ def draw_camera(reading, detections, camera, marker_size: float) -> np.ndarray:
     from perception.aruco.overlay import draw_detections
 
     if reading is None:
-        panel = np.full((CAM_H, CAM_W, 3), BG, dtype=np.uint8)
+        panel = _blank(CAM_H, CAM_W)
         _text(panel, "no camera image yet", (20, CAM_H // 2))
         return panel
     bgr = cv2.cvtColor(np.asarray(reading.rgb), cv2.COLOR_RGB2BGR)
@@ -133,7 +147,7 @@ def draw_camera(reading, detections, camera, marker_size: float) -> np.ndarray:
 def draw_events(events, features, w: int, h: int) -> np.ndarray:
     """The event panel: the DAVIS events of the latest APS interval (ON blue, OFF red on white) and the tracked
     features (green circles)."""
-    panel = np.full((h, w, 3), BG, dtype=np.uint8)
+    panel = _blank(h, w)
     if events is None:
         _text(panel, "no events yet", (10, h // 2))
         return panel
@@ -153,7 +167,7 @@ def draw_events(events, features, w: int, h: int) -> np.ndarray:
 
 def draw_status(s: MissionState, speedup: float, w: int, h: int) -> np.ndarray:
     """The text panel: sim time and the tree's active branch, one behaviour a line."""
-    panel = np.full((h, w, 3), BG, dtype=np.uint8)
+    panel = _blank(h, w)
     _text(panel, f"sim t = {s.t:7.1f} s   (video x{speedup:g})", (10, 26), 0.6)
     _text(panel, f"tree: {s.status}", (10, 54), 0.5)
     for i, name in enumerate(s.branch.split(" > ")[:8]):
@@ -207,7 +221,7 @@ class VideoSink(WatchSink):
         truth = session.target.truth
         truth_xy = None if truth is None else np.asarray(truth.T_world_marker)[:2, 3]
         scan = scan_world(self.scan, s.pose, np.asarray(session.backend.T_base_lidar))
-        frame = np.full((HEIGHT, WIDTH, 3), BG, dtype=np.uint8)
+        frame = np.empty((HEIGHT, WIDTH, 3), dtype=np.uint8)  # every pixel is a panel's
         frame[:, :MAP_SIZE] = draw_map(session.grid, s, self._traj.est, self._traj.gt, scan, truth_xy)
         reading, dets = self.camera_view()
         camera = getattr(session.tree.detect.detector, "camera", None)
