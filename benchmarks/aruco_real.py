@@ -236,7 +236,7 @@ def pose_errors(est: dict, truth: dict) -> list[tuple[float, float]]:
 
 
 def board_poses(root: Path, entries: list[dict]) -> dict:
-    res: dict = {"ours": [], "ocv": [], "boards": [], "approx_ours": [], "approx_ocv": []}
+    res: dict = {"ours": [], "ocv": [], "corners": [], "boards": [], "approx_ours": [], "approx_ocv": []}
     for e in entries:
         if not (e.get("board") and e.get("calibration")):
             continue
@@ -255,6 +255,16 @@ def board_poses(root: Path, entries: list[dict]) -> dict:
             if m.has_pose
         }
         e_o, e_c = pose_errors(ours, truth), pose_errors(ocv_best_poses(g, d, cam, size), truth)
+        if (
+            not approx
+        ):  # ours on the four (edge-refined) corners only: is the cell-edge fit right on real prints?
+            cfg = ArucoConfig(dictionary=d, marker_size=size, pose_points="corners")
+            four = {
+                m.id: (m.T_cam_marker[:3, :3], m.tvec)
+                for m in ArucoDetector(cfg, cam).detect(g)
+                if m.has_pose
+            }
+            res["corners"] += pose_errors(four, truth)
         res["approx_ours" if approx else "ours"] += e_o
         res["approx_ocv" if approx else "ocv"] += e_c
         res["boards"].append(
@@ -376,10 +386,9 @@ def report(ids: dict, poses: dict, arm: dict, t: dict) -> dict:
     print(
         f"OpenCV's defaults get {c['ocv_gets']} of {c['images']} id sets; ours gets {c['ocv_gets_ours_too']} of those"
     )
-    so, sc = pose_stats(poses["ours"]), pose_stats(poses["ocv"])
-    print(
-        "== board-image poses, real calibrations (each marker vs the board's pose)   ours    OpenCV best  ratio"
-    )
+    so, sc, s4 = pose_stats(poses["ours"]), pose_stats(poses["ocv"]), pose_stats(poses["corners"])
+    print("== board-image poses, real calibrations (each marker vs the board's pose)")
+    print(f"{'':46s} {'ours':>8s}  {'OpenCV':>8s}  ratio  {'ours, 4 corners':>15s}")
     for k in (
         "n",
         "flips",
@@ -391,7 +400,7 @@ def report(ids: dict, poses: dict, arm: dict, t: dict) -> dict:
         "angle_deg_p90",
         "angles_within_2deg",
     ):
-        print(f"{k:46s} {so[k]:8.3f}  {sc[k]:8.3f}  {ratio(so[k], sc[k])}")
+        print(f"{k:46s} {so[k]:8.3f}  {sc[k]:8.3f}  {ratio(so[k], sc[k]):5s}  {s4[k]:15.3f}")
     for b in poses["boards"]:
         print(
             f"   {b[0]} ({b[1]}, board-pose RMS {b[2]:.2f} px): {b[3]['n']} markers; ours / OpenCV: flips "
@@ -433,6 +442,7 @@ def report(ids: dict, poses: dict, arm: dict, t: dict) -> dict:
         "ids": c,
         "poses_ours": so,
         "poses_opencv_best": sc,
+        "poses_ours_four_corners": s4,
         "robot_arm": arm,
         "time": t,
         "targets": targets,
