@@ -19,8 +19,8 @@ npy / npz  NumPy arrays                            numpy
 ========== ======================================= =====================================================
 
 Events that come out of time order are an error naming the file unless ``sort=True`` (then sorted and counted, as
-for events.txt). Decoded events are cached like events.txt (key: size and SHA-256 of the file), except for AEDAT4,
-whose frames and IMU come from the same decoding pass.
+for events.txt). Decoded events are cached like events.txt (key: size and SHA-256 of the file), except for AEDAT4
+(its frames and IMU come from the same decoding pass), NumPy files (binary already) and bag folders.
 """
 
 from __future__ import annotations
