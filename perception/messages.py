@@ -533,6 +533,10 @@ class MessageSink:
         dets = list(detections)
         self._out("/aruco/poses", pose_array_msg(dets, s, self.frames.camera), t)
         self._out("/aruco/markers", marker_array_msg(dets, s, self.frames.camera, self.marker_size), t)
+        posed = _posed(dets)
+        if posed:  # a TF frame per marker, aruco_<id> in the camera frame (as aruco_ros)
+            tfs = [transform(d.T_cam_marker, s, self.frames.camera, f"aruco_{int(d.id)}") for d in posed]
+            self._out("/tf", tf_msg(tfs), t)
 
     def write_tree(self, text: str, t: float) -> None:
         self._out("/mission/tree", string_msg(text), t)

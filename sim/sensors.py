@@ -55,9 +55,7 @@ class CameraConfig:
 
     def __post_init__(self):
         if self.width <= 0 or self.height <= 0:
-            raise SimError(
-                f"CameraConfig: width and height must be positive, got {self.width}x{self.height}"
-            )
+            raise SimError(f"CameraConfig: width and height must be positive, got {self.width}x{self.height}")
         if not 0 < self.vfov_deg < 180:
             raise SimError(f"CameraConfig: vfov_deg must be in (0, 180), got {self.vfov_deg}")
         if self.rate_hz <= 0:

@@ -60,7 +60,10 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--target-id", type=int, default=None, help="target marker id (default: the world's)")
     s.add_argument("--marker-size", type=float, default=None, help="marker side in m (default: the world's)")
     s.add_argument(
-        "--record", default=None, metavar="FILE.mcap", help="also write the topics to an MCAP file"
+        "--record",
+        default=None,
+        metavar="BAG",
+        help="also record the topics: a rosbag2 bag folder (MCAP storage, offered QoS), or one MCAP file if BAG ends in .mcap",
     )
     s.add_argument("--gui", action="store_true", help="open pybullet's window")
     s.add_argument("--quiet", action="store_true")

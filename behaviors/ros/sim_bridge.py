@@ -91,7 +91,7 @@ def run_sim_node(
     say: Callable[[str], None] | None = None,
 ) -> str:
     """Run the simulation node until stopped, the time budget is spent or the mission ends; returns why it
-    stopped. ``record``: also write an MCAP file of the same topics."""
+    stopped. ``record``: also record the same topics (a rosbag2 bag folder, or one MCAP file for a ``.mcap`` name)."""
     import rclpy
     from geometry_msgs.msg import Twist
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -99,11 +99,11 @@ def run_sim_node(
     from rclpy.signals import SignalHandlerOptions
 
     from behaviors.session import MissionSession
-    from perception.messages import McapRecorder
     from perception.ros.msgs import ros_environment, twist_to_cmd
+    from perception.rosbag_recording import open_recorder
 
     say = say or (lambda s: None)
-    recorder = McapRecorder(record) if record else None
+    recorder = open_recorder(record) if record else None
     ros_environment()
     # SIGINT / SIGTERM are the project's (eventbot.cli.run raises them as exceptions in this thread between two
     # steps), not rclpy's, which shut the context down under a running callback (an RCLError)

@@ -101,7 +101,13 @@ def test_topics_types_and_counts(run):
     assert 20 <= n["/scan"] <= 21  # 10 Hz
     assert 100 <= n["/odom"] <= 101  # 50 Hz
     assert 2 <= n["/map"] <= 3  # once per sim second, and when the session ends
-    assert n["/tf"] == n["/odom"] + n["/map"]  # odom -> base_link, map -> odom
+    with_pose = sum(1 for m in msgs["/aruco/poses"] if m.poses)
+    assert (
+        n["/tf"] == n["/odom"] + n["/map"] + with_pose
+    )  # odom -> base_link, map -> odom, camera -> aruco_<id>
+    marker_tfs = [tf for m in msgs["/tf"] for tf in m.transforms if tf.child_frame_id.startswith("aruco_")]
+    assert len(marker_tfs) >= 5 and {tf.child_frame_id for tf in marker_tfs} == {"aruco_3"}
+    assert {tf.header.frame_id for tf in marker_tfs} == {"camera_optical_frame"}
     assert n["/tf_static"] == 1
 
 
