@@ -1,7 +1,7 @@
 """The runs of a batch as Ray tasks: a fresh worker process per run, a time limit per run, every outcome recorded.
 
-Ray runs on this machine by default (``ray.init(num_cpus=N)``, bound to 127.0.0.1, no dashboard, no usage
-statistics) or joins a cluster (``address="auto"`` on a cluster's node, ``"ray://HOST:10001"`` through Ray Client).
+Ray runs on this machine by default (``ray.init(num_cpus=N)``, listening on 127.0.0.1 alone, no dashboard, no
+usage statistics) or joins a cluster (``address="auto"`` on a cluster's node, ``"ray://HOST:10001"`` through Ray Client).
 Each run is one task of a remote function with ``max_calls=1`` (its worker exits after it: py_trees' blackboard,
 pybullet's connection and numba's caches never carry over from one run to the next) and ``max_retries=0`` (a run
 whose worker dies is recorded, not silently run again). At most as many runs are in flight as the cluster has CPU
@@ -34,6 +34,9 @@ def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iter
     """Ray for the block: a local instance (``address`` None or ``"local"``) with ``num_cpus`` CPUs, or the
     cluster at ``address``; shut down after (a Ray already initialised by the caller is used and left running)."""
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # no statistics sent anywhere
+    local = address in (None, "", "local")
+    if local:
+        _loopback_only()
     try:
         import ray
     except ImportError:
@@ -44,9 +47,9 @@ def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iter
         yield
         return
     common = {"include_dashboard": False, "log_to_driver": False}
-    if address in (None, "", "local"):
+    if local:
         # "local": a new instance even when `ray start` left one running on this machine
-        ray.init(address="local", num_cpus=num_cpus, _node_ip_address="127.0.0.1", **common)
+        ray.init(address="local", num_cpus=num_cpus, **common)
     else:
         if num_cpus is not None:
             raise BatchError("--num-cpus is for a local Ray; a cluster has the CPUs its nodes give it")
@@ -56,6 +59,19 @@ def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iter
         yield
     finally:
         ray.shutdown()
+
+
+def _loopback_only() -> None:
+    """A local Ray listening on 127.0.0.1 alone. Ray binds its servers to every interface and names the node by its
+    routable address unless it runs in its one-machine mode (the mode of macOS and Windows, chosen by
+    ``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0``), which uses the loopback address; the variable is read when Ray is
+    imported, so an already imported Ray gets the constant it sets."""
+    os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"
+    import sys
+
+    constants = sys.modules.get("ray._private.ray_constants")
+    if constants is not None:
+        constants.ENABLE_RAY_CLUSTER = False
 
 
 def cpu_slots(cpus_per_run: float = 1.0) -> int:

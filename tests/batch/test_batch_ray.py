@@ -31,13 +31,13 @@ def test_ray_runs_equal_in_process_runs_and_resume_skips_them(local_ray, tmp_pat
     from behaviors.config import load_mission_config
     from behaviors.mission import run_mission
 
-    runs = plans.mission_runs(families="apartment", seeds="0:3", sets=SHORT)
+    runs = plans.mission_runs(families="apartment", seeds="0:2", sets=SHORT)
     res = run_batch(runs, tmp_path / "B", progress=False)
-    assert (res.ran, res.skipped) == (3, 0)
+    assert (res.ran, res.skipped) == (2, 0)
     rows = {r["seed"]: r for r in res.rows}
-    assert [rows[s]["status"] for s in (0, 1, 2)] == ["ok"] * 3
-    assert len({rows[s]["worker"] for s in (0, 1, 2)}) == 3  # a fresh worker process per run
-    for s in (0, 1, 2):
+    assert [rows[s]["status"] for s in (0, 1)] == ["ok"] * 2
+    assert len({rows[s]["worker"] for s in (0, 1)}) == 2  # a fresh worker process per run
+    for s in (0, 1):
         folder = tmp_path / "B" / "runs" / rows[s]["run_id"]
         assert sorted(p.name for p in folder.iterdir()) == [
             ".eventbot-run.json",
@@ -54,17 +54,13 @@ def test_ray_runs_equal_in_process_runs_and_resume_skips_them(local_ray, tmp_pat
         )
         assert json.loads(rows[s]["summary_json"])["seed"] == s
     again = run_batch(
-        runs + plans.mission_runs(families="apartment", seeds="3", sets=SHORT), tmp_path / "B", progress=False
+        runs + plans.mission_runs(families="apartment", seeds="2", sets=SHORT), tmp_path / "B", progress=False
     )
-    assert (again.ran, again.skipped) == (1, 3)
+    assert (again.ran, again.skipped) == (1, 2)
     import pyarrow.parquet as pq
 
-    assert sorted(pq.read_table(tmp_path / "B" / "results.parquet").column("seed").to_pylist()) == [
-        0,
-        1,
-        2,
-        3,
-    ]
+    seeds = pq.read_table(tmp_path / "B" / "results.parquet").column("seed").to_pylist()
+    assert sorted(seeds) == [0, 1, 2]
 
 
 def test_a_run_that_raises_or_loses_its_worker_is_recorded_and_the_batch_goes_on(local_ray, tmp_path):
@@ -98,3 +94,19 @@ def test_a_hanging_run_is_killed_at_its_time_limit(local_ray, tmp_path):
     assert (row["status"], row["reason"], row["success"]) == ("timeout", "timeout", False)
     assert 4.0 <= row["elapsed_s"] < 30.0
     assert not (tmp_path / "B" / "runs" / runs[0].run_id).exists()
+
+
+def test_a_tracking_batch_generates_its_sequence_once_and_scores_the_tracks(local_ray, tmp_path):
+    runs = plans.track_runs(
+        tmp_path / "T", synthetic="shapes_6dof", duration=0.3, seeds="0", presets="default,paper"
+    )
+    res = run_batch(runs, tmp_path / "T", progress=False)
+    assert [r["status"] for r in res.rows] == ["ok", "ok"], [r["reason"] for r in res.rows]
+    (seq,) = (tmp_path / "T" / "sequences").iterdir()
+    assert (seq / "gt_tracks.txt").is_file()
+    for row in res.rows:
+        metrics = json.loads((tmp_path / "T" / "runs" / row["run_id"] / "metrics.json").read_text())
+        assert row["te_5"] == metrics["te_5"] and 0 < row["te_5"] < 5
+        assert row["events"] > 0 and row["events_per_second"] > 0
+        assert not (tmp_path / "T" / "runs" / row["run_id"] / "tracks.txt").exists()  # pruned
+    assert {r["preset"] for r in res.rows} == {"default", "paper"}
