@@ -72,7 +72,10 @@ class ArucoConfig:
     # edges bias the edge points): the pose refined photometrically, the whole cell pattern rendered through the
     # camera with a fitted blur, gamma and uneven lighting (perception.aruco.photometric). False: edge points only.
     photometric: bool = True
-    photometric_max_cell_px: float = 6.0
+    # 7 px, not 6: on a real phone photo of a ChArUco board (JPEG, denoising: small white cells shrink and round) a
+    # marker of 6.1 px cells is 1.2 % of range off on its edge points and 0.5 % photometrically; with 7 every marker
+    # of the real board photos is within 0.7 % (benchmarks/aruco_real.py)
+    photometric_max_cell_px: float = 7.0
     # Width of the black border in cells (OpenCV markerBorderBits): 2 for Kalibr-style AprilTag grids.
     marker_border_bits: int = 1
     # OpenCV's detector-parameters file (YAML/XML as readDetectorParameters reads it, e.g. what a dataset ships):
