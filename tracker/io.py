@@ -441,7 +441,10 @@ def load_events(
     Returns (events, out-of-order events repaired)."""
     path = Path(path)
     if path.suffix == ".npy":
-        ev = np.load(path, allow_pickle=False)
+        try:
+            ev = np.load(path, allow_pickle=False)
+        except (OSError, ValueError, EOFError) as exc:
+            raise DatasetError(f"{path}: not a readable .npy file ({quote(str(exc), 120)})") from None
         validate_events(ev, sensor_size, where=str(path))
         return ev, 0
     if not path.is_file():
