@@ -12,8 +12,8 @@ import sys
 from eventbot.arguments import image_size, non_negative_int, positive_float
 from eventbot.cli import add_version, run
 
-#: flag destination -> config key
-_KEYS = {
+#: flag destination -> config key (also the flags of ``eventbot-ros sim`` and ``eventbot-ros mission``)
+FLAG_KEYS = {
     "world": "world.source",
     "seed": "seed",
     "camera_profile": "camera.profile",
@@ -145,7 +145,9 @@ def mission_config(a: argparse.Namespace):
     from eventbot.configs import parse_set
 
     overrides = parse_set(a.set)
-    overrides.update({key: getattr(a, dest) for dest, key in _KEYS.items() if getattr(a, dest) is not None})
+    overrides.update(
+        {key: getattr(a, dest) for dest, key in FLAG_KEYS.items() if getattr(a, dest) is not None}
+    )
     return load_mission_config(a.config, overrides)
 
 

@@ -127,12 +127,12 @@ def main(argv=None) -> int:
 def _mission(a: argparse.Namespace, ros_args: list[str]) -> int:
     """The mission over ROS 2: the config resolved before rclpy starts (a bad key is a usage error), then the
     robot's parameters declared on the node, then the same run_mission as eventbot-mission."""
+    from behaviors.cli import FLAG_KEYS
     from behaviors.config import load_mission_config
     from eventbot.configs import parse_set
 
     overrides = parse_set(a.set)
-    flags = {"target.dictionary": a.dictionary, "target.id": a.target_id, "target.marker_size": a.marker_size,
-             "max_sim_time": a.max_sim_time}  # fmt: skip
+    flags = {key: getattr(a, dest, None) for dest, key in FLAG_KEYS.items()}
     overrides.update({k: v for k, v in flags.items() if v is not None})
     cfg = load_mission_config(a.config, overrides)
     import rclpy
@@ -177,21 +177,13 @@ def _aruco(a: argparse.Namespace, ros_args: list[str]) -> int:
 
 
 def _sim(a: argparse.Namespace, ros_args: list[str]) -> int:
+    from behaviors.cli import FLAG_KEYS
     from behaviors.config import MissionConfig
     from behaviors.ros.sim_bridge import BridgeConfig, run_sim_node
 
-    flags = {
-        "world.source": a.world,
-        "seed": a.seed,
-        "camera.profile": a.camera_profile,
-        "camera.size": a.camera_size,
-        "camera.rate": a.camera_rate,
-        "target.dictionary": a.dictionary,
-        "target.id": a.target_id,
-        "target.marker_size": a.marker_size,
-        "world.gui": a.gui,
-        "events.enabled": a.events,
-    }
+    # --record is the node's recording here (run_sim_node), not a mission run folder's
+    flags = {key: getattr(a, dest, None) for dest, key in FLAG_KEYS.items() if dest != "record"}
+    flags["events.enabled"] = a.events
     mission = MissionConfig(task=a.mission, max_sim_time=a.max_sim_time or (300.0 if a.mission else None))
     mission = mission.with_overrides({k: v for k, v in flags.items() if v is not None})
     cfg = BridgeConfig(mission=mission, real_time_factor=a.rate, publish_aruco=not a.no_aruco)
