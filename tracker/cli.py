@@ -38,7 +38,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="eventbot-track",
         description="Event-based feature tracking with ICP on a dataset in the RPG Event Camera Dataset layout "
-        "(events.txt, images.txt, calib.txt). `eventbot-track eval TRACKS --gt GT --out FILE.json` scores tracks.",
+        "(events.txt, images.txt) or a camera's recording (AEDAT 4, Prophesee .raw/.dat, HDF5, ROS 2 bag, NumPy). "
+        "`eventbot-track eval TRACKS --gt GT --out FILE.json` scores tracks.",
     )
     add_version(p)
     p.add_argument(
