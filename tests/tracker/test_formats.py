@@ -146,6 +146,9 @@ def test_ros2_bag_of_event_packets_round_trips(tmp_path, storage):
     assert back.sensor_size == rec.sensor_size
     single = next((tmp_path / "bag").glob("*.db3" if storage == "sqlite3" else "*.mcap"))
     assert read_recording(single, cache=False).events.size == 5000  # the file itself, with its metadata.yaml
+    alone = tmp_path / f"alone{single.suffix}"  # and without it (an .mcap written by other tools)
+    alone.write_bytes(single.read_bytes())
+    _same_events(read_recording(alone, cache=False).events, rec.events)
 
 
 def test_ros2_bag_of_dvs_event_arrays_brings_frames_and_imu(tmp_path):

@@ -1,4 +1,5 @@
-"""ROS 2 bags (sqlite3 ``.db3`` or ``.mcap``, a bag folder or the file) read and written with ``rosbags`` (Apache-2.0).
+"""ROS 2 bags (sqlite3 ``.db3`` or ``.mcap``: a bag folder, or one file with or without its ``metadata.yaml``) read
+and written with ``rosbags`` (Apache-2.0).
 
 Events come from the first topic of ``event_camera_msgs/msg/EventPacket`` (encoding ``evt3``, as the
 ros-event-camera drivers publish; decoded by the ``evt3`` package with its state carried across packets) or
@@ -38,13 +39,10 @@ def typestore():
 
 
 def _bag_dir(path: Path) -> Path:
-    if path.is_dir():
-        return path
-    if (path.parent / "metadata.yaml").is_file():
+    """The bag folder when the file has its metadata.yaml beside it (a split bag reads whole), else the file."""
+    if path.is_file() and (path.parent / "metadata.yaml").is_file():
         return path.parent
-    raise FormatError(
-        f"{path}: a ROS 2 bag file needs its metadata.yaml beside it (give the bag folder, as `ros2 bag` writes it)"
-    )
+    return path
 
 
 def _stamp_ns(stamp) -> int:
