@@ -32,6 +32,7 @@ from perception.messages import event_frame
 
 TIMELINE = "sim_time"
 CAMERA_PERIOD = 0.2  # s of sim time between camera images sent (the camera's 30 Hz would be ~4 MB/s)
+POSE_PERIOD = 0.2  # s of sim time between robot poses and lidar scans sent (every other tick)
 TRAJECTORY_PERIOD = 1.0  # s of sim time between trajectory updates (the whole line each time)
 
 
@@ -98,8 +99,9 @@ class LiveView(WatchSink):
         if serve:
             self.grpc_uri = server.uri
             self.url = self._serve_viewer(port)
+        self._style()
         self._map: MapFrame | None = None
-        self._next_camera = self._next_traj = 0.0
+        self._next_camera = self._next_traj = self._next_pose = 0.0
         self._camera_sent = self._events_sent = self._features_sent = None
         self._branch = None
         self._t0 = 0.0
@@ -136,7 +138,9 @@ class LiveView(WatchSink):
         rec.set_time(TIMELINE, duration=s.t)
         if self._map is None:
             self._map = MapFrame(session.grid)
-        self._log_pose(s, session)
+        if s.t + 1e-9 >= self._next_pose or session.done:
+            self._next_pose = s.t + POSE_PERIOD
+            self._log_pose(s, session)
         if s.branch != self._branch:
             self._branch = s.branch
             rec.log("mission/status", rr.TextLog(f"t = {s.t:.1f} s  {s.branch}"))
@@ -151,20 +155,25 @@ class LiveView(WatchSink):
             rec.log("tree", rr.TextDocument(self.tree_text))
             self.tree_text = ""
 
+    def _style(self) -> None:
+        """Colours and sizes once, as static components: a pose or scan then logs its positions alone (the
+        colour conversion was half the cost of a tick's logging)."""
+        rr, rec = self.rr, self.rec
+        for name, color in (("map/robot", (230, 140, 40)), ("map/robot_truth", (60, 180, 60))):
+            rec.log(name, rr.Arrows2D.from_fields(colors=[color], radii=1.5), static=True)
+        rec.log("map/scan", rr.Points2D.from_fields(colors=[(255, 140, 0)], radii=0.8), static=True)
+
     def _log_pose(self, s, session) -> None:
         rr, rec, m = self.rr, self.rec, self._map
-        for name, pose, color in (
-            ("map/robot", s.pose, (230, 140, 40)),
-            ("map/robot_truth", s.gt_pose, (60, 180, 60)),
-        ):
+        for name, pose in (("map/robot", s.pose), ("map/robot_truth", s.gt_pose)):
             if pose is not None:
                 c, tip = m.pixels(
                     [pose[:2], pose[:2] + 0.35 * np.array([math.cos(pose[2]), math.sin(pose[2])])]
                 )
-                rec.log(name, rr.Arrows2D(origins=[c], vectors=[tip - c], colors=[color], radii=1.5))
+                rec.log(name, rr.Arrows2D.from_fields(origins=[c], vectors=[tip - c]))
         if self.scan is not None and s.pose is not None:
             pts = scan_world(self.scan, s.pose, np.asarray(session.backend.T_base_lidar))
-            rec.log("map/scan", rr.Points2D(m.pixels(pts), colors=[(255, 140, 0)], radii=0.8))
+            rec.log("map/scan", rr.Points2D.from_fields(positions=m.pixels(pts)))
 
     def _log_plan(self, s, session) -> None:
         """Trajectories, the plan, the goals and the markers (each once a second: the whole line each time)."""
