@@ -66,7 +66,7 @@ def _add_detect(sub) -> None:
     d.add_argument(
         "--no-photometric",
         action="store_true",
-        help="do not refine the pose of small markers (cells up to 6 px) on the whole rendered pattern",
+        help="do not refine the pose of small markers (cells up to 7 px) on the whole rendered pattern",
     )
     d.add_argument(
         "--min-side", type=float, default=0.0, help="drop markers with a side shorter than this (px)"
