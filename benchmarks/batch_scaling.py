@@ -6,7 +6,9 @@ both ways (wall-clock fields aside: wall_time_s, real_time_factor, cpu_time_s, r
 speed-up: serial wall time / batch wall time (Ray's start-up counted apart, and once with it); Ray's workers run at
 the niceness of the serial runs (Ray's default is 15, below every other process). The machine's load
 average (``os.getloadavg``, as ``uptime`` shows it) is printed before and after: on a machine shared with other
-work, fewer cores are free than there are and the speed-up is smaller. Last line: one JSON object.
+work, fewer cores are free than there are and the speed-up is smaller. The project's sources are hashed before, between
+and after the two halves: a checkout edited meanwhile gives other results for that reason alone
+(``sources_unchanged_during_run``). Last line: one JSON object.
 
     .venv/bin/python benchmarks/batch_scaling.py                 # 8 missions of 25 s sim time, 2 CPUs
     .venv/bin/python benchmarks/batch_scaling.py --n 4 --max-sim-time 10
@@ -27,6 +29,22 @@ WALL_CLOCK = {"wall_time_s", "real_time_factor", "cpu_time_s", "real_time_factor
 
 def _same(summary: dict) -> dict:
     return {k: v for k, v in summary.items() if k not in WALL_CLOCK}
+
+
+def _sources_digest() -> str:
+    """A hash of the project's Python sources: a checkout edited while the benchmark runs gives other results."""
+    import hashlib
+
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for pkg in ("eventbot", "tracker", "perception", "sim", "behaviors"):
+        for f in sorted((root / pkg).rglob("*.py")):
+            h.update(f.read_bytes())
+    return h.hexdigest()[:12]
+
+
+def _differences(a: dict, b: dict) -> dict:
+    return {k: [a.get(k), b.get(k)] for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)}
 
 
 def _serial(runs, out: Path) -> tuple[float, dict[int, dict]]:
@@ -82,10 +100,15 @@ def main(argv=None) -> int:
     shutil.rmtree(out, ignore_errors=True)  # every run runs: nothing is resumed
     load_before = os.getloadavg()
     print(f"load average before: {load_before} on {os.cpu_count()} CPUs", flush=True)
+    digests = [_sources_digest()]
     serial_s, serial = _serial(runs, out / "serial")
+    digests.append(_sources_digest())
     ray_start_s, batch_s, batch = _batch(runs, out / "batch", a.num_cpus)
+    digests.append(_sources_digest())
     load_after = os.getloadavg()
     differ = sorted(s for s in serial if _same(serial[s]) != _same(batch.get(s, {})))
+    for s in differ:
+        print(f"seed {s} differs (serial, Ray): {_differences(_same(serial[s]), _same(batch.get(s, {})))}")
     report = {
         "missions": a.n,
         "max_sim_time_s": a.max_sim_time,
@@ -98,6 +121,7 @@ def main(argv=None) -> int:
         "speedup_with_ray_start": round(serial_s / (batch_s + ray_start_s), 3),
         "same_results_per_seed": not differ,
         "seeds_that_differ": differ,
+        "sources_unchanged_during_run": len(set(digests)) == 1,
         "successes": sum(bool(s["success"]) for s in serial.values()),
         "load_average_before": [round(x, 2) for x in load_before],
         "load_average_after": [round(x, 2) for x in load_after],

@@ -93,6 +93,8 @@ def mission_runs(
             cfg = load_mission_config(config, {**sw.base, **values})
         except (MissionError, EventbotError) as exc:
             raise BatchError(f"run {quote(values)}: {exc}") from None
+        if Path(cfg.world.source).suffix in (".yaml", ".yml"):  # the workers' folder is not this one
+            cfg = cfg.with_overrides({"world.source": str(Path(cfg.world.source).resolve())})
         plain = configs.to_dict(cfg)
         runs.append(
             Run(
@@ -132,7 +134,9 @@ def track_runs(
         sw.base["duration"] = duration
     combos = expand(_axes(sw.grid, cli), sw.runs)
     varying = varying_keys(combos)
-    runs = [_track_run(Path(out), {**sw.base, **values}, values, config, varying) for values in combos]
+    runs = [
+        _track_run(Path(out).resolve(), {**sw.base, **values}, values, config, varying) for values in combos
+    ]
     if not runs or any(r.dataset is None for r in runs):
         raise BatchError("eventbot-batch track: give --datasets DIR,... or --synthetic PRESET (with --seeds)")
     return check_unique(runs)
@@ -153,7 +157,7 @@ def _track_run(out: Path, merged: dict, values: dict, config, varying: list[str]
         seed = sequence["seed"]
         dataset = str(out / "sequences" / f"{sequence['preset']}-{dur:g}s-seed{seed:04d}")
     else:
-        dataset = None if keys["dataset"] is None else str(keys["dataset"])
+        dataset = None if keys["dataset"] is None else str(Path(str(keys["dataset"])).resolve())
     overrides = {k: v for k, v in merged.items() if k not in TRACK_KEYS}
     preset = None if keys["preset"] is None else str(keys["preset"])
     try:
@@ -177,9 +181,7 @@ def json_key(dataset: str | None, sequence: dict | None) -> str:
     """What names a run's input in its id: the synthetic sequence's parameters, or the dataset's path."""
     import json
 
-    return (
-        json.dumps(sequence, sort_keys=True) if sequence else str(Path(dataset).resolve()) if dataset else ""
-    )
+    return json.dumps(sequence, sort_keys=True) if sequence else str(dataset or "")
 
 
 def _int(v: Any, key: str) -> int:
