@@ -69,6 +69,13 @@ def test_mission_grid_errors_name_the_key_or_option():
         plans.mission_runs(sets=["seed=1,1.0"])
 
 
+def test_world_files_reach_the_runs_as_absolute_paths(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (run,) = plans.mission_runs(worlds="flat.yaml")
+    assert run.config["world"]["source"] == str(tmp_path / "flat.yaml")
+    assert run.group == "all" and run.values == {"world.source": "flat.yaml"}
+
+
 def test_sweep_file_base_grid_runs_and_the_command_line_replacing_an_axis(tmp_path):
     from behaviors.config import MissionConfig
 
