@@ -39,6 +39,29 @@ def refuse(loader, path: Path) -> dict:
             "message_chars": len(message), "refused": bool(message), "message": message[:160]}  # fmt: skip
 
 
+def loader_speed(text: str) -> dict:
+    """Seconds to parse ``text`` with the project's loader, plain ``yaml.CSafeLoader`` and pure-Python
+    ``yaml.SafeLoader`` (best of 2, interleaved), and the ratios."""
+    import yaml
+
+    from eventbot.yaml_loading import parse_yaml
+
+    best = {"project_s": 1e9, "csafe_s": 1e9, "safe_s": 1e9}
+    for _ in range(2):
+        for key, fn in [
+            ("project_s", lambda: parse_yaml(text)),
+            ("csafe_s", lambda: yaml.load(text, Loader=yaml.CSafeLoader)),
+            ("safe_s", lambda: yaml.load(text, Loader=yaml.SafeLoader)),
+        ]:
+            t0 = time.perf_counter()
+            fn()
+            best[key] = min(best[key], time.perf_counter() - t0)
+    best = {k: round(v, 3) for k, v in best.items()}
+    best["project_vs_csafe"] = round(best["project_s"] / best["csafe_s"], 3)
+    best["safe_vs_project"] = round(best["safe_s"] / best["project_s"], 2)
+    return best
+
+
 def main() -> int:
     rows = []
     with tempfile.TemporaryDirectory() as d:
@@ -59,11 +82,17 @@ def main() -> int:
         with open(under, "wb") as f:
             f.write(b"name: big\nrobot: {start: [0, 0]}\nobstacles:\n" + line * (250_000 // len(line)))
         rows.append(refuse(load_world_spec, under))
+        speed = loader_speed(under.read_text())
     for r in rows:
         print(
             f"{r['file']:18} {r['bytes']:>11,} B  {r['seconds']:.4f} s  {r['message_chars']:4d} chars  {r['message']}"
         )
-    print(json.dumps({"data": "generated hostile files", "rows": rows}))
+    print(
+        f"parsing the 250 KB world: project loader {speed['project_s']:.2f} s, yaml.CSafeLoader "
+        f"{speed['csafe_s']:.2f} s ({speed['project_vs_csafe']:.2f}x), pure-Python yaml.SafeLoader "
+        f"{speed['safe_s']:.2f} s ({speed['safe_vs_project']:.1f}x the project loader)"
+    )
+    print(json.dumps({"data": "generated hostile files", "rows": rows, "loader_speed": speed}))
     return 0 if all(r["refused"] for r in rows[:4]) else 1
 
 

@@ -115,23 +115,25 @@ def _default_sigint() -> None:
 
 
 def kill_one(argv: list[str], out: Path, sig: int, delay: float) -> tuple[int, float]:
+    """(exit status, start time) of ``argv --out out`` sent ``sig`` after ``delay`` s (if still running)."""
     started = time.time()
-    p = subprocess.Popen(
-        [*argv, "--out", str(out)],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        preexec_fn=_default_sigint,  # a shell's background job inherits SIGINT ignored; a user's Ctrl-C is not
-    )
-    try:
-        p.wait(timeout=delay)
-    except subprocess.TimeoutExpired:
-        p.send_signal(sig)
-    try:
-        return p.wait(timeout=120), started
-    except subprocess.TimeoutExpired:
-        p.kill()  # this process only: it ignored the signal for two minutes
-        p.wait()
-        return -999, started
+    with open(out.parent / "stderr.txt", "w") as err:
+        p = subprocess.Popen(
+            [*argv, "--out", str(out)],
+            stdout=subprocess.DEVNULL,
+            stderr=err,
+            preexec_fn=_default_sigint,  # a shell's background job inherits SIGINT ignored; a user's Ctrl-C is not
+        )
+        try:
+            p.wait(timeout=delay)
+        except subprocess.TimeoutExpired:
+            p.send_signal(sig)
+        try:
+            return p.wait(timeout=120), started
+        except subprocess.TimeoutExpired:
+            p.kill()  # this process only: it ignored the signal for two minutes
+            p.wait()
+            return -999, started
 
 
 def bench(cmd: Command, work: Path, runs: int, rng: random.Random) -> list[dict]:
@@ -143,6 +145,7 @@ def bench(cmd: Command, work: Path, runs: int, rng: random.Random) -> list[dict]
     for sig_name, sig in SIGNALS.items():
         counts = {"earlier": 0, "new": 0, "stopped": 0, "mixed": 0}
         mixes: list[str] = []
+        bugs: list[str] = []
         statuses: dict[str, int] = {}
         left = 0
         for _ in range(runs):
@@ -154,6 +157,8 @@ def bench(cmd: Command, work: Path, runs: int, rng: random.Random) -> list[dict]
             delay = rng.uniform(0.0, 1.1 * duration)
             status, started = kill_one(cmd.new, out, sig, delay)
             statuses[str(status)] = statuses.get(str(status), 0) + 1
+            if status == 1 and cmd.name != "mission":  # 1 is a bug here (a mission returns 1 when it fails)
+                bugs.append(f"t={delay:.2f}s: {(work / 'stderr.txt').read_text()[-300:]}")
             kind, detail = classify(out, earlier, new_names, started)
             counts[kind] += 1
             if detail:
@@ -169,6 +174,7 @@ def bench(cmd: Command, work: Path, runs: int, rng: random.Random) -> list[dict]
                 "staging_left": left,
                 "full_run_s": round(duration, 2),
                 "mixes": mixes,
+                "tracebacks": bugs,
             }
         )
     return rows
@@ -202,6 +208,8 @@ def main(argv: list[str] | None = None) -> int:
         )
         for m in r["mixes"]:
             print(f"    mixed: {m}")
+        for b in r["tracebacks"]:
+            print(f"    exit 1: {b!r}")
     total = {k: sum(r[k] for r in rows) for k in ("runs", "earlier", "new", "stopped", "mixed")}
     print(json.dumps({"data": "simulated", "seed": args.seed, "rows": rows, "total": total}))
     return 0 if total["mixed"] == 0 else 1
