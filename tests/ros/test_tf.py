@@ -73,6 +73,7 @@ class TfListener:
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
         self.msgs: dict[str, list] = defaultdict(list)
+        self.publishers: dict[str, list] = {}  # topic -> the graph's publisher infos, once the tree is seen
         for topic, type_name in (("/tf", "tf2_msgs/msg/TFMessage"), ("/odom", "nav_msgs/msg/Odometry")):
             self._subscribe(message_class(type_name), topic, QoSProfile(depth=200))
 
