@@ -164,7 +164,7 @@ class RosBackend:
     T_base_events = None
 
     def __init__(self, node, cfg: RosRobotConfig):
-        from rclpy.qos import qos_profile_sensor_data
+        from rclpy.qos import QoSProfile, qos_profile_sensor_data
 
         self.node, self.cfg = node, cfg
         half = cfg.map_size / 2
@@ -183,11 +183,17 @@ class RosBackend:
             "odom": 0,
         }  # readings stamped before the previous one (reordered, repeated)
         msgs = self._message_types()
-        sd = qos_profile_sensor_data
-        node.create_subscription(msgs["LaserScan"], cfg.scan_topic, self._on_scan, sd)
-        node.create_subscription(msgs["Odometry"], cfg.odom_topic, self._on_odom, sd)
-        node.create_subscription(msgs["Image"], cfg.image_topic, self._on_image, sd)
-        node.create_subscription(msgs["CameraInfo"], cfg.camera_info_topic, self._on_info, sd)
+
+        def sensor(
+            depth: int,
+        ) -> QoSProfile:  # sensor-data QoS, with room for what arrives during a long tick
+            return QoSProfile(depth=depth, reliability=qos_profile_sensor_data.reliability,
+                              durability=qos_profile_sensor_data.durability)  # fmt: skip
+
+        node.create_subscription(msgs["LaserScan"], cfg.scan_topic, self._on_scan, sensor(50))
+        node.create_subscription(msgs["Odometry"], cfg.odom_topic, self._on_odom, sensor(200))
+        node.create_subscription(msgs["Image"], cfg.image_topic, self._on_image, sensor(10))
+        node.create_subscription(msgs["CameraInfo"], cfg.camera_info_topic, self._on_info, sensor(10))
         self._subscribe_tf_static()
         twist = msgs["TwistStamped"] if cfg.cmd_vel_stamped else msgs["Twist"]
         self._twist_type = twist

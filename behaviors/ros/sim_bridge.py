@@ -80,7 +80,10 @@ class RosSink(MessageSink):
             return QoSProfile(
                 depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
             )
-        return QoSProfile(depth=self.depth, reliability=ReliabilityPolicy.RELIABLE)
+        depth = (
+            100 if topic == "/tf" else self.depth
+        )  # as tf2's broadcaster: bursts of transforms are not lost
+        return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
 
 
 def run_sim_node(

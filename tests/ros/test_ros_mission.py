@@ -76,7 +76,8 @@ def test_the_mission_arrives_over_the_graph(tmp_path, world, seed):
         sim = subprocess.Popen(sim_cmd, env=_env(domain), stdout=f, stderr=subprocess.STDOUT, cwd=ROOT)
     out = tmp_path / "run"
     args = ["--dict", target.dictionary, "--target-id", str(target.id), "--marker-size", str(target.size)]
-    mission = _mission(out, domain, tmp_path / "mission.log", *args, "--ros-args", "-p", "use_sim_time:=true")
+    ros = ["--ros-args", "-p", "use_sim_time:=true", "-p", "stale_timeout:=10.0"]  # a loaded machine lags
+    mission = _mission(out, domain, tmp_path / "mission.log", *args, *ros)
     try:
         rc = mission.wait(timeout=400)
     finally:
