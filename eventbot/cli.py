@@ -43,3 +43,9 @@ def run(prog: str, body: Callable[[], int]) -> int:
     except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM raised as Terminated
         print(f"{prog}: {interrupt_reason(exc)}", file=sys.stderr)
         return exit_status(exc)
+    except SystemError as exc:  # a C extension that called back into Python while the signal handler raised
+        stop = exc.__cause__ or exc.__context__
+        if not isinstance(stop, KeyboardInterrupt):
+            raise
+        print(f"{prog}: {interrupt_reason(stop)}", file=sys.stderr)
+        return exit_status(stop)

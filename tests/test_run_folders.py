@@ -144,12 +144,29 @@ def test_exit_codes(capsys, exc, status, text):
     assert text in capsys.readouterr().err
 
 
+def test_an_interrupt_wrapped_by_a_c_extension_is_still_an_interrupt(capsys):
+    def body():
+        try:
+            raise Terminated()
+        except Terminated as exc:
+            raise SystemError("<built-in method render> returned a result with an exception set") from exc
+
+    assert run("prog", body) == 143
+    assert "terminated" in capsys.readouterr().err
+
+
 def test_a_bug_is_not_swallowed():
     def body():
         raise ZeroDivisionError
 
     with pytest.raises(ZeroDivisionError):
         run("prog", body)
+
+    def system_error():
+        raise SystemError("a bug in an extension")
+
+    with pytest.raises(SystemError):
+        run("prog", system_error)
 
 
 def test_sigterm_raises_terminated_and_the_handler_is_restored():
