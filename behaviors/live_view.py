@@ -13,6 +13,9 @@ it). Entities (the map's 2-D view is in map-image pixels: one cell a pixel, x ri
 - ``events/image`` (ON blue, OFF red) and ``events/image/tracks`` with ``--event-camera``;
 - ``tree`` (the tree with statuses, as text), ``mission/status`` (sim time and the active branch, a log line at
   every change of branch).
+
+Poses, the scan and camera images go out every ``POSE_PERIOD`` / ``CAMERA_PERIOD`` (0.2 s) of sim time, the grid
+at the session's ``output.map_period`` and the trajectories every ``TRAJECTORY_PERIOD`` (1 s).
 """
 
 from __future__ import annotations

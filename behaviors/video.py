@@ -168,7 +168,7 @@ def draw_events(events, features, w: int, h: int) -> np.ndarray:
 def draw_status(s: MissionState, speedup: float, w: int, h: int) -> np.ndarray:
     """The text panel: sim time and the tree's active branch, one behaviour a line."""
     panel = _blank(h, w)
-    _text(panel, f"sim t = {s.t:7.1f} s   (video x{speedup:g})", (10, 26), 0.6)
+    _text(panel, f"sim t = {s.t:.1f} s  (video x{speedup:g})", (10, 26), 0.55)
     _text(panel, f"tree: {s.status}", (10, 54), 0.5)
     for i, name in enumerate(s.branch.split(" > ")[:8]):
         _text(panel, "  " * i + name, (14, 80 + 22 * i), 0.5, (180, 230, 255))
@@ -228,7 +228,7 @@ class VideoSink(WatchSink):
         frame[:CAM_H, MAP_SIZE:] = draw_camera(reading, dets, camera, session.target.size)
         low_h = HEIGHT - CAM_H
         if session.tree.events is not None:
-            ev_w = low_h * 4 // 3
+            ev_w = 300  # the DAVIS's 240 x 180 at 1.25x, the rest for the text
             frame[CAM_H:, MAP_SIZE : MAP_SIZE + ev_w] = draw_events(self.events, self.features, ev_w, low_h)
             frame[CAM_H:, MAP_SIZE + ev_w :] = draw_status(s, self.speedup, WIDTH - MAP_SIZE - ev_w, low_h)
         else:
