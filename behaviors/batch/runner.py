@@ -35,7 +35,7 @@ def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iter
     cluster at ``address``; shut down after (a Ray already initialised by the caller is used and left running)."""
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # no statistics sent anywhere
     local = address in (None, "", "local")
-    if local:
+    if local or _on_loopback(address):
         _loopback_only()
     try:
         import ray
@@ -72,6 +72,13 @@ def _loopback_only() -> None:
     constants = sys.modules.get("ray._private.ray_constants")
     if constants is not None:
         constants.ENABLE_RAY_CLUSTER = False
+
+
+def _on_loopback(address: str) -> bool:
+    """Whether ``address`` (``HOST:PORT`` or ``ray://HOST:PORT``) names this machine's loopback: a cluster started
+    in Ray's one-machine mode (docs/batch.md), which a driver reaches only in that mode too."""
+    host = address.removeprefix("ray://").rsplit(":", 1)[0].strip("[]")
+    return host == "localhost" or host == "::1" or host.startswith("127.")
 
 
 def cpu_slots(cpus_per_run: float = 1.0) -> int:
