@@ -276,7 +276,10 @@ def build_config(
         raise ConfigError(f"{file}: 'preset' must be a name, one of {sorted(PRESETS)}")
     cfg = preset(preset_name or file_preset or "default")
     if data:
-        cfg = apply_overrides(cfg, data)
+        try:
+            cfg = apply_overrides(cfg, data)
+        except ConfigError as exc:  # name the file the bad key came from
+            raise ConfigError(f"{file}: {exc}") from None
     if overrides:
         cfg = apply_overrides(cfg, overrides)
     return cfg
