@@ -1,5 +1,9 @@
 """Every file loader, fed arbitrary bytes: a result or the project's error (EventbotError) with a bounded message.
 
+Loaders covered: events.txt and .npy, images.txt, calib.txt, groundtruth.txt, recordings (EVT 3.0/2.0 .raw, .dat,
+.aedat4, HDF5, .npz), tracker configs (YAML, JSON), world YAML, camera calibrations (ROS camera_info, OpenCV, RPG),
+ArUco board and dictionary files. (No loader reads detections.jsonl back.)
+
 Property-based (hypothesis), derandomized and small so the suite stays fast and deterministic; the ``deadline``
 catches a loader whose cost explodes on some input (it fails the test, it is not a timing figure). Plus the
 regression cases of hostile YAML: an alias bomb, a huge file, duplicate keys, values too large to quote whole.
@@ -126,6 +130,34 @@ def test_binary_text_files_name_the_file_not_the_codec(tmp_path, name):
     path.write_bytes(b"1.0 2.0\n\xff\xfe\x00\x89PNG binary\n")
     with pytest.raises(TrackerError, match=rf"{name}: line \d+"):
         loader[name](path)
+
+
+RECORDING_HEADERS = {
+    "evt3.raw": b"% evt 3.0\n% geometry 640x480\n% end\n",
+    "evt2.raw": b"% evt 2.0\n% geometry 640x480\n% end\n",
+    "cd.dat": b"% Data file containing CD events.\n% Version 2\n% Width 640\n% Height 480\n% end\n\x0c\x08",
+    "rec.aedat4": b"#!AER-DAT4.0\r\n",
+    "rec.h5": b"\x89HDF\r\n\x1a\n",
+    "rec.npz": b"PK\x03\x04",
+}
+
+
+@pytest.mark.parametrize("name", sorted(RECORDING_HEADERS))
+@FUZZ
+@given(data=st.binary(max_size=2000), with_header=st.booleans())
+def test_event_recordings_give_a_recording_or_a_bounded_error(name, data, with_header):
+    from tracker.formats import read_recording
+
+    head = RECORDING_HEADERS[name] if with_header else b""
+    _outcome(lambda p: read_recording(p, cache=False), head + data, name)
+
+
+def test_a_huge_line_of_images_txt_is_quoted_short(tmp_path):
+    path = tmp_path / "images.txt"
+    path.write_text("0.0 " + "x" * 10**6 + " extra\n")
+    with pytest.raises(EventbotError, match="images.txt: line 1") as info:
+        _images(path)
+    assert len(str(info.value)) < 1000
 
 
 # ------------------------------------------------------------------------------------------------------ YAML files
@@ -259,6 +291,16 @@ def test_opencv_calibration_gives_a_camera_or_a_bounded_error(cut_and_junk):
 @given(BYTES)
 def test_rpg_calibration_as_camera_gives_a_camera_or_a_bounded_error(data):
     _outcome(_camera, data, "calib.txt")
+
+
+@pytest.mark.parametrize("name", ["board.yaml", "dictionary.yml", "dictionary.json"])
+@FUZZ
+@given(data=YAML_TEXT)
+def test_aruco_board_and_dictionary_files_give_a_result_or_a_bounded_error(name, data):
+    from perception.aruco.board import load_board
+    from perception.aruco.dictionaries import read_dictionary_file
+
+    _outcome(load_board if name.startswith("board") else read_dictionary_file, data, name)
 
 
 # ------------------------------------------------------------------------------------------- hostile YAML regressions

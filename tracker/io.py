@@ -535,13 +535,13 @@ def read_images_txt(path: str | os.PathLike, *, check_files: bool = True) -> lis
             parts = s.split()
             if len(parts) != 2:
                 raise DatasetError(
-                    f"{path}: line {lineno}: expected 't images/frame_XXXXXXXX.png', got {s!r}"
+                    f"{path}: line {lineno}: expected 't images/frame_XXXXXXXX.png', got {quote(s, 120)}"
                 )
             try:
                 t = float(parts[0])
             except ValueError:
                 raise DatasetError(
-                    f"{path}: line {lineno}: the timestamp {parts[0]!r} is not a number"
+                    f"{path}: line {lineno}: the timestamp {quote(parts[0], 60)} is not a number"
                 ) from None
             if not math.isfinite(t):
                 raise DatasetError(

@@ -77,8 +77,9 @@ def read_dictionary_file(path: str | os.PathLike) -> cv2.aruco.Dictionary:
         raise ArucoError(f"{path}: no such dictionary file")
     try:
         fs = cv2.FileStorage(key, cv2.FILE_STORAGE_READ)
-    except cv2.error as e:
-        raise ArucoError(f"{path}: not an OpenCV dictionary file ({str(e).strip()[:200]})") from None
+    except (cv2.error, SystemError) as e:  # the binding wraps parse errors in SystemError
+        cause = e.__cause__ or e.__context__ or e
+        raise ArucoError(f"{path}: not an OpenCV dictionary file ({str(cause).strip()[:200]})") from None
     try:
         root = fs.root()
         for k in ("nmarkers", "markersize"):
@@ -97,6 +98,9 @@ def read_dictionary_file(path: str | os.PathLike) -> cv2.aruco.Dictionary:
         d = cv2.aruco.Dictionary()
         if not d.readDictionary(root):
             raise ArucoError(f"{path}: OpenCV could not read the dictionary")
+    except cv2.error as e:  # the file parsed but is not a mapping of those keys (a list, a bare value)
+        msg = " ".join(str(e).split())[-160:]
+        raise ArucoError(f"{path}: not an OpenCV dictionary file ({msg})") from None
     finally:
         fs.release()
     _FILE_DICTIONARIES[key] = d

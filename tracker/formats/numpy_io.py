@@ -6,6 +6,7 @@
 
 from __future__ import annotations
 
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -37,7 +38,7 @@ def _columns_to_events(cols: dict, where: str) -> tuple[np.ndarray, int]:
 def read_npy_events(path: Path, sensor_size=None) -> np.ndarray:
     try:
         arr = np.load(path, allow_pickle=False)
-    except (OSError, ValueError, EOFError) as exc:
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:  # a truncated .npz is a bad zip
         raise FormatError(f"{path}: not a readable .npy file ({exc})") from None
     if arr.dtype != EVENT_DTYPE:
         if arr.dtype.names is None:
@@ -52,7 +53,7 @@ def read_numpy(path: Path) -> Recording:
     try:
         with np.load(path, allow_pickle=False) as z:
             cols = {k: z[k] for k in z.files}
-    except (OSError, ValueError, EOFError) as exc:
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:  # a truncated .npz is a bad zip
         raise FormatError(f"{path}: not a readable .npz file ({exc})") from None
     ev, t0 = _columns_to_events(cols, str(path))
     if "t0_us" in cols:
