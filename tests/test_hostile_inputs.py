@@ -2,7 +2,7 @@
 
 Loaders covered: events.txt and .npy, images.txt, calib.txt, groundtruth.txt, recordings (EVT 3.0/2.0 .raw, .dat,
 .aedat4, HDF5, .npz), tracker configs (YAML, JSON), world YAML, camera calibrations (ROS camera_info, OpenCV, RPG),
-ArUco board and dictionary files. (No loader reads detections.jsonl back.)
+ArUco board, dictionary and detector-parameter files. (No loader reads detections.jsonl back.)
 
 Property-based (hypothesis), derandomized and small so the suite stays fast and deterministic; the ``deadline``
 catches a loader whose cost explodes on some input (it fails the test, it is not a timing figure). Plus the
@@ -293,14 +293,23 @@ def test_rpg_calibration_as_camera_gives_a_camera_or_a_bounded_error(data):
     _outcome(_camera, data, "calib.txt")
 
 
-@pytest.mark.parametrize("name", ["board.yaml", "dictionary.yml", "dictionary.json"])
+def _detector_parameters(path):
+    import cv2
+
+    from perception.aruco.detector import read_detector_parameters
+
+    return read_detector_parameters(str(path), cv2.aruco.DetectorParameters())
+
+
+@pytest.mark.parametrize("name", ["board.yaml", "dictionary.yml", "dictionary.json", "detector_params.yml"])
 @FUZZ
 @given(data=YAML_TEXT)
-def test_aruco_board_and_dictionary_files_give_a_result_or_a_bounded_error(name, data):
+def test_aruco_board_dictionary_and_parameter_files_give_a_result_or_a_bounded_error(name, data):
     from perception.aruco.board import load_board
     from perception.aruco.dictionaries import read_dictionary_file
 
-    _outcome(load_board if name.startswith("board") else read_dictionary_file, data, name)
+    loader = {"board": load_board, "dictionary": read_dictionary_file, "detector": _detector_parameters}
+    _outcome(loader[name.split("_")[0].split(".")[0]], data, name)
 
 
 # ------------------------------------------------------------------------------------------- hostile YAML regressions

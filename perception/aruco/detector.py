@@ -170,8 +170,11 @@ def read_detector_parameters(path: str, params: cv2.aruco.DetectorParameters) ->
     file and the key whose value is not a number."""
     try:
         fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-    except cv2.error as e:
-        raise ArucoError(f"{path}: not an OpenCV detector-parameters file ({str(e).strip()[:200]})") from None
+    except (cv2.error, SystemError) as e:  # the binding wraps parse errors in SystemError
+        cause = e.__cause__ or e.__context__ or e
+        raise ArucoError(
+            f"{path}: not an OpenCV detector-parameters file ({str(cause).strip()[:200]})"
+        ) from None
     try:
         root = fs.root()
         keys = root.keys()
@@ -184,6 +187,9 @@ def read_detector_parameters(path: str, params: cv2.aruco.DetectorParameters) ->
                 raise ArucoError(f"{path}: {k}: expected a number")
         if not params.readDetectorParameters(root):
             raise ArucoError(f"{path}: OpenCV could not read the detector parameters")
+    except cv2.error as e:  # parsed, but not a mapping of parameters (a list, a bare value)
+        msg = " ".join(str(e).split())[-160:]
+        raise ArucoError(f"{path}: not an OpenCV detector-parameters file ({msg})") from None
     finally:
         fs.release()
     return params
