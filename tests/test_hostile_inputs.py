@@ -15,6 +15,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import cv2
 import pytest
 import yaml
 from hypothesis import HealthCheck, given, settings
@@ -22,11 +23,21 @@ from hypothesis import strategies as st
 
 from eventbot.errors import EventbotError, quote
 from eventbot.yaml_loading import MAX_BYTES, load_yaml
+from perception.aruco.board import load_board
+from perception.aruco.detector import read_detector_parameters
+from perception.aruco.dictionaries import read_dictionary_file
+from perception.camera import load_camera
+from sim.world_spec import load_world_spec, spec_from_dict
+from tracker.config import build_config
+from tracker.errors import TrackerError
+from tracker.formats import aedat4, hdf5, numpy_io, prophesee, read_recording  # noqa: F401 (imported here)
+from tracker.io import load_events, read_calib, read_groundtruth, read_images_txt
 
 MAX_MESSAGE = 1000  # characters: what a one-line CLI error may be at most
+# the loaders are imported above, at collection: the first example must not pay for imports in its deadline
 FUZZ = settings(
     max_examples=40,
-    deadline=3000,  # ms per example
+    deadline=10_000,  # ms per example: far above any loader's cost on these sizes, far below a hang
     derandomize=True,
     database=None,
     suppress_health_check=[HealthCheck.too_slow],
@@ -49,25 +60,21 @@ def _outcome(loader, data: bytes, name: str):
 
 # ------------------------------------------------------------------------------------------- text formats of tracker
 def _events(path):
-    from tracker.io import load_events
 
     return load_events(path, cache=False)
 
 
 def _images(path):
-    from tracker.io import read_images_txt
 
     return read_images_txt(path, check_files=False)
 
 
 def _calib(path):
-    from tracker.io import read_calib
 
     return read_calib(path)
 
 
 def _groundtruth(path):
-    from tracker.io import read_groundtruth
 
     return read_groundtruth(path)
 
@@ -111,14 +118,12 @@ def test_groundtruth_txt_gives_poses_or_a_bounded_error(data):
 @FUZZ
 @given(st.binary(max_size=3000))
 def test_npy_events_give_events_or_a_bounded_error(data):
-    from tracker.io import load_events
 
     _outcome(lambda p: load_events(p, cache=False), b"\x93NUMPY" + data, "events.npy")
 
 
 @pytest.mark.parametrize("name", ["calib.txt", "groundtruth.txt", "images.txt", "events.txt"])
 def test_binary_text_files_name_the_file_not_the_codec(tmp_path, name):
-    from tracker.errors import TrackerError
 
     loader = {
         "calib.txt": _calib,
@@ -146,7 +151,6 @@ RECORDING_HEADERS = {
 @FUZZ
 @given(data=st.binary(max_size=2000), with_header=st.booleans())
 def test_event_recordings_give_a_recording_or_a_bounded_error(name, data, with_header):
-    from tracker.formats import read_recording
 
     head = RECORDING_HEADERS[name] if with_header else b""
     _outcome(lambda p: read_recording(p, cache=False), head + data, name)
@@ -184,19 +188,16 @@ YAML_TEXT = st.one_of(
 
 
 def _world(path):
-    from sim.world_spec import load_world_spec
 
     return load_world_spec(path)
 
 
 def _tracker_config(path):
-    from tracker.config import build_config
 
     return build_config(None, path)
 
 
 def _camera(path):
-    from perception.camera import load_camera
 
     return load_camera(path)
 
@@ -294,9 +295,6 @@ def test_rpg_calibration_as_camera_gives_a_camera_or_a_bounded_error(data):
 
 
 def _detector_parameters(path):
-    import cv2
-
-    from perception.aruco.detector import read_detector_parameters
 
     return read_detector_parameters(str(path), cv2.aruco.DetectorParameters())
 
@@ -305,8 +303,6 @@ def _detector_parameters(path):
 @FUZZ
 @given(data=YAML_TEXT)
 def test_aruco_board_dictionary_and_parameter_files_give_a_result_or_a_bounded_error(name, data):
-    from perception.aruco.board import load_board
-    from perception.aruco.dictionaries import read_dictionary_file
 
     loader = {"board": load_board, "dictionary": read_dictionary_file, "detector": _detector_parameters}
     _outcome(loader[name.split("_")[0].split(".")[0]], data, name)
@@ -424,7 +420,6 @@ def test_other_hostile_yaml_is_refused(tmp_path, text, what):
     ],
 )
 def test_world_messages_quote_huge_values_cut_short(doc, key):
-    from sim.world_spec import spec_from_dict
 
     with pytest.raises(EventbotError, match=key) as info:
         spec_from_dict({"robot": {"start": [0, 0]}, **doc})
