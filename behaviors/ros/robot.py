@@ -42,7 +42,9 @@ class RosRobotConfig:
     )  # x, y, z (m), downward pitch (deg), forward-looking
     laser_mount: tuple[float, ...] = (0.0, 0.0, 0.18, 0.0)  # x, y, z (m), yaw (deg)
     stale_timeout: float = 2.0  # s of robot clock without a scan or odometry: the robot stops, the run ends
-    clock_timeout: float = 10.0  # s of wall time with the robot clock standing still: the run ends
+    clock_timeout: float = (
+        30.0  # s of wall time with the robot clock standing still (the robot stopped): the run ends
+    )
     map_size: float = 30.0  # m, side of the square occupancy grid around the odometry origin
     robot_radius: float = 0.178  # m, the planner's lethal radius
     max_linear_speed: float = 0.5  # m/s while exploring (the approach uses at most half of it)
@@ -72,7 +74,8 @@ PARAMETERS = {
     "camera_mount": "x, y, z (m) and downward pitch (deg) of the camera on the base, used without /tf_static",
     "laser_mount": "x, y, z (m) and yaw (deg) of the laser on the base, used without /tf_static",
     "stale_timeout": "s of robot clock without a scan or odometry before the robot stops and the run ends",
-    "clock_timeout": "s of wall time with the robot clock standing still before the run ends",
+    "clock_timeout": "s of wall time with the robot clock standing still (the robot is stopped after stale_timeout) "
+    "before the run ends",
     "map_size": "m, side of the square occupancy grid around the odometry origin",
     "robot_radius": "m, the robot's radius for planning (cells closer to an obstacle are lethal)",
     "max_linear_speed": "m/s, the highest forward speed commanded while exploring (half of it approaching)",
@@ -317,9 +320,16 @@ class RosBackend:
         t0 = self.time
         wall0 = time.monotonic()
         self._stalled = False
+        stopped = False
         while self.time < t0 + dt:
             self._executor.spin_once(timeout_sec=0.01)
-            if time.monotonic() - wall0 > self.cfg.clock_timeout:
+            waited = time.monotonic() - wall0
+            if (
+                waited > self.cfg.stale_timeout and not stopped
+            ):  # no clock for a while: stop the base meanwhile
+                self.send_velocity(0.0, 0.0)
+                stopped = True
+            if waited > self.cfg.clock_timeout:
                 self._stalled = True
                 break
         for _ in range(
@@ -331,8 +341,21 @@ class RosBackend:
                 break
         if self._t_start is None and self.time > 0:  # sim time reads 0 until the first /clock
             self._t_start = self.time
-        b, self._batch = self._batch, SensorBatch()
-        return b
+        return self._release()
+
+    def _release(self) -> SensorBatch:
+        """The readings SLAM can place: odometry, and the scans and images stamped no later than the latest
+        odometry (topics arrive at their own pace; one ahead of the odometry would be placed at a stale pose).
+        The others wait for the next call."""
+        b, horizon = self._batch, self._stamps["odom"]
+        self._batch = SensorBatch(
+            scans=[s for s in b.scans if s.t > horizon], images=[i for i in b.images if i.stamp > horizon]
+        )
+        return SensorBatch(
+            odometry=b.odometry,
+            scans=[s for s in b.scans if s.t <= horizon],
+            images=[i for i in b.images if i.stamp <= horizon],
+        )
 
     def fault(self) -> str | None:
         """Why the run must end (a sensor went quiet, the clock stopped), or None."""

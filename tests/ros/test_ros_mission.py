@@ -76,7 +76,7 @@ def test_the_mission_arrives_over_the_graph(tmp_path, world, seed):
         sim = subprocess.Popen(sim_cmd, env=_env(domain), stdout=f, stderr=subprocess.STDOUT, cwd=ROOT)
     out = tmp_path / "run"
     args = ["--dict", target.dictionary, "--target-id", str(target.id), "--marker-size", str(target.size)]
-    ros = ["--ros-args", "-p", "use_sim_time:=true", "-p", "stale_timeout:=10.0"]  # a loaded machine lags
+    ros = ["--ros-args", "-p", "use_sim_time:=true", "-p", "stale_timeout:=10.0", "-p", "clock_timeout:=60.0"]
     mission = _mission(out, domain, tmp_path / "mission.log", *args, *ros)
     try:
         rc = mission.wait(timeout=400)
@@ -172,3 +172,23 @@ def test_a_scan_that_stops_stops_the_robot_and_ends_the_run(tmp_path):
     assert "no /scan" in s["reason"] and "stale_timeout" in s["reason"], s["reason"]
     assert cut + 1.5 - 0.5 <= t <= cut + 1.5 + 5.0  # ended soon after the scan went stale
     assert robot.cmds and robot.cmds[-1] == (0.0, 0.0)  # the last command stopped the robot
+
+
+def test_scans_and_images_ahead_of_the_odometry_wait_for_it():
+    from behaviors.ros.robot import RosBackend
+    from perception.readings import CameraImage, LidarScan, Odometry, SensorBatch
+
+    b = RosBackend.__new__(RosBackend)  # the release rule alone: no node
+    scan = lambda t: LidarScan(t, np.zeros(3), np.ones(3), 0.1, 8.0)  # noqa: E731
+    image = lambda t: CameraImage(
+        t + 0.05, t, np.zeros((2, 2, 3), np.uint8), np.eye(3), np.zeros(5), np.eye(4)
+    )  # noqa: E731
+    b._stamps = {"odom": 1.0, "scan": 1.2}
+    b._batch = SensorBatch([Odometry(1.0, 0, 0, 0)], [scan(0.9), scan(1.1)], [image(0.95), image(1.05)])
+    out = b._release()
+    assert [s.t for s in out.scans] == [0.9] and [i.stamp for i in out.images] == [0.95]
+    b._stamps["odom"] = 1.2  # the odometry caught up: the held readings follow
+    out = b._release()
+    assert (
+        [s.t for s in out.scans] == [1.1] and [i.stamp for i in out.images] == [1.05] and len(b._batch) == 0
+    )
