@@ -179,10 +179,13 @@ def test_scans_and_images_ahead_of_the_odometry_wait_for_it():
     from perception.readings import CameraImage, LidarScan, Odometry, SensorBatch
 
     b = RosBackend.__new__(RosBackend)  # the release rule alone: no node
-    scan = lambda t: LidarScan(t, np.zeros(3), np.ones(3), 0.1, 8.0)  # noqa: E731
-    image = lambda t: CameraImage(
-        t + 0.05, t, np.zeros((2, 2, 3), np.uint8), np.eye(3), np.zeros(5), np.eye(4)
-    )  # noqa: E731
+
+    def scan(t):
+        return LidarScan(t, np.zeros(3), np.ones(3), 0.1, 8.0)
+
+    def image(t):  # delivered 50 ms after its capture
+        return CameraImage(t + 0.05, t, np.zeros((2, 2, 3), np.uint8), np.eye(3), np.zeros(5), np.eye(4))
+
     b._stamps = {"odom": 1.0, "scan": 1.2}
     b._batch = SensorBatch([Odometry(1.0, 0, 0, 0)], [scan(0.9), scan(1.1)], [image(0.95), image(1.05)])
     out = b._release()
