@@ -17,6 +17,7 @@ from typing import Any
 from behaviors.errors import BehaviorsError
 from behaviors.tree import TreeConfig
 from eventbot import configs
+from eventbot.errors import EventbotError
 from perception.mapping import GridConfig
 from perception.slam import SlamConfig
 
@@ -157,6 +158,8 @@ def load_mission_config(
             cfg = configs.apply_overrides(cfg, configs.load_config_file(file))
         if overrides:
             cfg = configs.apply_overrides(cfg, overrides)
-    except configs.ConfigError as exc:
-        raise MissionError(f"{file}: {exc}" if file is not None else str(exc)) from None
+    except EventbotError as exc:  # a key or a value the config refuses: named with the file it came from
+        text = str(exc)
+        named = file is None or text.startswith(str(file))
+        raise MissionError(text if named else f"{file}: {text}") from None
     return cfg

@@ -69,3 +69,10 @@ def test_a_bad_value_found_while_building_is_a_usage_error(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith("eventbot-mission: error:") and "unknown camera profile 'nope'" in err
     assert not (tmp_path / "x").exists()
+
+
+def test_a_bad_value_in_a_file_names_the_file(tmp_path):
+    f = tmp_path / "m.yaml"
+    f.write_text("seed: -2\n")
+    with pytest.raises(MissionError, match=r"m\.yaml: seed must be >= 0"):
+        load_mission_config(f)
