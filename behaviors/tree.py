@@ -97,7 +97,9 @@ class MissionTree(NamedTuple):
 
 def build_mission_tree(
     cfg: TreeConfig | None = None, max_sim_time: float = 300.0, task: bool = True, event_camera: bool = False
-) -> MissionTree:
+) -> (
+    MissionTree
+):  # max_sim_time: the mission's budget (behaviors.config.MissionConfig.max_sim_time) is passed in
     """The mission tree (configuration only; handles come with ``setup``). ``task=False``: the sensor branch and
     Detect_ArUco alone (perception while something else drives); ``event_camera``: Event_Features (DAVIS ->
     event-ICP tracker -> /event_tracks) under ToBlackboard."""

@@ -42,7 +42,10 @@ def _parser() -> argparse.ArgumentParser:
         help="real-time factor to pace to (default 1; 0: as fast as possible)",
     )
     s.add_argument(
-        "--max-sim-time", type=float, default=None, help="stop after this many sim seconds (mission: 300)"
+        "--max-sim-time",
+        type=float,
+        default=None,
+        help="stop after this many sim seconds (--mission: the mission's budget, 300)",
     )
     s.add_argument(
         "--mission", action="store_true", help="run the mission tree in the node (/cmd_vel ignored)"
@@ -184,7 +187,10 @@ def _sim(a: argparse.Namespace, ros_args: list[str]) -> int:
     # --record is the node's recording here (run_sim_node), not a mission run folder's
     flags = {key: getattr(a, dest, None) for dest, key in FLAG_KEYS.items() if dest != "record"}
     flags["events.enabled"] = a.events
-    mission = MissionConfig(task=a.mission, max_sim_time=a.max_sim_time or (300.0 if a.mission else None))
+    budget = a.max_sim_time or (
+        MissionConfig().max_sim_time if a.mission else None
+    )  # the mission's one budget
+    mission = MissionConfig(task=a.mission, max_sim_time=budget)
     mission = mission.with_overrides({k: v for k, v in flags.items() if v is not None})
     cfg = BridgeConfig(mission=mission, real_time_factor=a.rate, publish_aruco=not a.no_aruco)
     run_sim_node(
