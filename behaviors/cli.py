@@ -35,7 +35,7 @@ FLAG_KEYS = {
 }
 
 
-def _watch_arguments(p: argparse.ArgumentParser, d) -> None:
+def watch_arguments(p: argparse.ArgumentParser, d) -> None:
     """--video and --view: the run as a video, and live in the browser."""
     p.add_argument(
         "--video",
@@ -128,7 +128,7 @@ def parse_args(argv=None) -> argparse.Namespace:
         "mission_bag; metadata.yaml, MCAP storage, offered QoS; ros2 bag play, rosbags and Foxglove read it); "
         "a NAME ending in .mcap writes one plain MCAP file instead (needs the [ros] extra's mcap packages)",
     )
-    _watch_arguments(p, d)
+    watch_arguments(p, d)
     p.add_argument("--out", default="out/mission", help="run folder (default: out/mission)")
     p.add_argument(
         "--overwrite",

@@ -108,6 +108,10 @@ def _mission_parser(sub) -> None:
         "--overwrite", action="store_true", help="replace --out even if it is not an eventbot run folder"
     )
     m.add_argument("--quiet", action="store_true")
+    from behaviors.cli import watch_arguments
+    from behaviors.config import MissionConfig
+
+    watch_arguments(m, MissionConfig())  # --video, --view: as eventbot-mission
 
 
 def main(argv=None) -> int:
