@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 
 from eventbot.cli import add_version, run
 from sim.sequence_presets import PRESETS
@@ -47,6 +48,11 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--format", default=None, help="format of IN (default: from its extension)")
     c.add_argument("--to", default=None, help="format of OUT (default: from its extension; none: RPG folder)")
     c.add_argument("--sort-events", action="store_true", help="sort out-of-order events instead of failing")
+    c.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace an existing OUT folder that no eventbot command wrote (a file OUT is replaced whole anyway)",
+    )
     return p
 
 
@@ -75,11 +81,44 @@ def _sequence(args, parser) -> int:
     return 0
 
 
+def _output_format(out: Path, to: str | None) -> str:
+    from tracker.formats import EXTENSIONS
+
+    fmt = to or (EXTENSIONS.get(out.suffix.lower(), "") if out.suffix else "rpg")
+    return "evt3" if fmt == "raw" else fmt
+
+
+def _write_converted(out: Path, rec, fmt: str, args) -> Path:
+    """Write OUT whole or not at all: a folder (RPG layout, ROS 2 bag) through the run-folder contract, a file
+    through a temporary sibling renamed into place; a failed or interrupted conversion leaves OUT as it was."""
+    import os
+
+    from eventbot.run_folder import RunFolder
+    from tracker.formats import write_recording
+
+    if fmt in ("rpg", "rosbag"):
+        with RunFolder(
+            out, command="eventbot-events convert", overwrite=args.overwrite, inputs=[args.input]
+        ) as f:
+            if fmt == "rosbag":
+                f.path.rmdir()  # the bag writer makes its own folder
+            write_recording(f.path, rec, fmt)
+        return out
+    tmp = out.with_name(f".{out.name}.partial-{os.getpid()}{out.suffix}")
+    try:
+        write_recording(tmp, rec, fmt)
+        os.replace(tmp, out)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return out
+
+
 def _convert(args) -> int:
-    from tracker.formats import read_recording, write_recording
+    from tracker.formats import read_recording
 
     rec = read_recording(args.input, args.format, sort=args.sort_events)
-    out = write_recording(args.output, rec, args.to)
+    out = Path(args.output)
+    out = _write_converted(out, rec, _output_format(out, args.to), args)
     summary = {
         "input": str(args.input),
         "format": rec.format,
