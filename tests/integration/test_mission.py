@@ -145,7 +145,10 @@ def test_a_run_folder_config_replays_the_run(tmp_path):
     assert json.loads((a / "config.json").read_text()) == json.loads((b / "config.json").read_text())
 
 
-def test_sigterm_ends_the_mission_with_its_folder_written(tmp_path):
+@pytest.mark.parametrize(
+    "signame, status, reason", [("SIGTERM", 143, "terminated"), ("SIGINT", 130, "interrupted")]
+)
+def test_a_signal_ends_the_mission_with_its_folder_written(tmp_path, signame, status, reason):
     import signal
     import subprocess
     import sys
@@ -157,13 +160,28 @@ def test_sigterm_ends_the_mission_with_its_folder_written(tmp_path):
         for line in proc.stdout:  # the progress line at t = 0 comes after the tree's first tick
             if line.startswith("t="):
                 break
-        proc.send_signal(signal.SIGTERM)
-        assert proc.wait(timeout=60) == 143
+        proc.send_signal(getattr(signal, signame))
+        assert proc.wait(timeout=60) == status
     finally:
         proc.kill()
         proc.stdout.close()
     s = json.loads((out / "summary.json").read_text())
-    assert s["success"] is False and s["reason"] == "terminated"
-    assert json.loads((out / ".eventbot-run.json").read_text())["status"] == "terminated"
+    assert s["success"] is False and s["reason"] == reason
+    assert json.loads((out / ".eventbot-run.json").read_text())["status"] == reason
     for name in ("config.json", "ticks.jsonl", "map.png", "tree.txt"):
         assert (out / name).exists(), name
+
+
+def test_a_reused_run_folder_keeps_nothing_of_the_earlier_run(tmp_path):
+    out = tmp_path / "run"
+    argv = ["--max-sim-time", "1", "--camera-size", "160x120", "--quiet", "--out", str(out)]
+    assert main(argv) == 1
+    (out / "overlays").mkdir(exist_ok=True)
+    (out / "overlays" / "detection_9999_t0099.99.png").write_bytes(b"an earlier run's frame")
+    (out / "mission.mcap").write_bytes(b"an earlier run's recording")
+    assert main(["--seed", "1", *argv]) == 1
+    assert (
+        not (out / "overlays" / "detection_9999_t0099.99.png").exists()
+        and not (out / "mission.mcap").exists()
+    )
+    assert json.loads((out / "summary.json").read_text())["seed"] == 1
