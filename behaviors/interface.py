@@ -45,3 +45,38 @@ class EventSource(Protocol):
     sensor_size: tuple[int, int]
 
     def poll_packets(self) -> list: ...
+
+
+@runtime_checkable
+class RobotBackend(Protocol):
+    """What a :class:`~behaviors.session.MissionSession` drives: the simulator (``SimBackend``) or a ROS 2 robot
+    (``behaviors.ros.robot.RosBackend``). Readings come out of :meth:`advance`, split by type."""
+
+    markers: list  # ground-truth markers (simulation); empty on a robot: the target comes from the config
+    bounds: tuple[float, float, float, float]  # (xmin, ymin, xmax, ymax) of the area to map, odometry frame
+    T_base_cam: np.ndarray  # 4 x 4 camera mount (OpenCV optical frame) on the base
+    T_base_lidar: np.ndarray
+    T_base_events: np.ndarray | None  # the event camera's mount, if there is one
+    event_source: EventSource | None
+    description: str  # one line for the progress output
+
+    @property
+    def time(self) -> float: ...
+
+    def resolved(self, cfg): ...
+
+    def send_velocity(self, v: float, w: float) -> None: ...
+
+    def advance(self, dt: float) -> SensorBatch:
+        """Let ``dt`` seconds of robot clock pass; the readings delivered meanwhile."""
+        ...
+
+    def fault(self) -> str | None:
+        """Why the run must end now (a sensor gone quiet), or None."""
+        ...
+
+    def ground_truth_pose(self):
+        """The true (x, y, yaw) in simulation; None on a robot."""
+        ...
+
+    def close(self) -> None: ...
