@@ -155,7 +155,11 @@ def test_a_signal_ends_the_mission_with_its_folder_written(tmp_path, signame, st
 
     out = tmp_path / "term"
     cmd = [sys.executable, "-m", "behaviors.cli", "--max-sim-time", "200", "--camera-size", "160x120"]
-    proc = subprocess.Popen([*cmd, "--out", str(out)], stdout=subprocess.PIPE, text=True)
+    # a shell's background job (CI) starts with SIGINT ignored, and Python then keeps it so: restore the default
+    default_sigint = lambda: signal.signal(signal.SIGINT, signal.SIG_DFL)  # noqa: E731
+    proc = subprocess.Popen(
+        [*cmd, "--out", str(out)], stdout=subprocess.PIPE, text=True, preexec_fn=default_sigint
+    )
     try:
         for line in proc.stdout:  # the progress line at t = 0 comes after the tree's first tick
             if line.startswith("t="):
