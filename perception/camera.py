@@ -17,6 +17,23 @@ import numpy as np
 from eventbot.errors import quote, shorten
 from perception.errors import PerceptionError
 
+# OpenCV camera axes in a forward-looking body frame (x forward, y left, z up): z_cam = x, x_cam = -y, y_cam = -z.
+R_FORWARD_CV = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+
+
+def forward_camera_mount(xyz, pitch_deg: float = 0.0) -> np.ndarray:
+    """4 x 4 pose on the base of a forward-looking camera's OpenCV frame (x right, y down, z forward) at ``xyz``,
+    its optical axis pitched down by ``pitch_deg``."""
+    import math
+
+    p = math.radians(pitch_deg)
+    tilt = np.array([[math.cos(p), 0, math.sin(p)], [0, 1, 0], [-math.sin(p), 0, math.cos(p)]])
+    T = np.eye(4)
+    T[:3, :3] = tilt @ R_FORWARD_CV
+    T[:3, 3] = xyz
+    return T
+
+
 # ROS camera_info distortion models that OpenCV's pinhole functions (projectPoints, solvePnP) understand.
 OPENCV_DISTORTION_MODELS = ("plumb_bob", "rational_polynomial")
 

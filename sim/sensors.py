@@ -12,6 +12,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from perception.camera import forward_camera_mount
 from perception.readings import CameraImage, LidarScan, Odometry  # typed once, for every backend
 from sim import camera as cam
 from sim.errors import SimError
@@ -25,10 +26,6 @@ def _mount(xyz, rpy) -> np.ndarray:
     T[:3, :3] = Rotation.from_euler("xyz", rpy).as_matrix()
     T[:3, 3] = xyz
     return T
-
-
-# OpenCV camera axes in a forward-looking body frame (x forward, y left, z up): z_cam = x, x_cam = -y, y_cam = -z.
-_R_FORWARD_CV = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 
 
 @dataclass(frozen=True)
@@ -77,14 +74,7 @@ class CameraConfig:
 
     @property
     def T_base_cam(self) -> np.ndarray:
-        T = np.eye(4)
-        pitch = math.radians(self.pitch_deg)
-        R_tilt = np.array(
-            [[math.cos(pitch), 0, math.sin(pitch)], [0, 1, 0], [-math.sin(pitch), 0, math.cos(pitch)]]
-        )
-        T[:3, :3] = R_tilt @ _R_FORWARD_CV
-        T[:3, 3] = self.mount_xyz
-        return T
+        return forward_camera_mount(self.mount_xyz, self.pitch_deg)
 
 
 CAMERA_PROFILES = {

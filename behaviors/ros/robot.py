@@ -120,11 +120,10 @@ def _mount(x: float, y: float, z: float, R: np.ndarray) -> np.ndarray:
 
 
 def camera_mount(m) -> np.ndarray:
-    """OpenCV camera frame (x right, y down, z forward) on the base, looking forward, pitched down by m[3] deg."""
-    p = math.radians(m[3])
-    tilt = np.array([[math.cos(p), 0, math.sin(p)], [0, 1, 0], [-math.sin(p), 0, math.cos(p)]])
-    forward = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
-    return _mount(m[0], m[1], m[2], tilt @ forward)
+    """OpenCV camera frame on the base, looking forward from m[:3], pitched down by m[3] deg."""
+    from perception.camera import forward_camera_mount
+
+    return forward_camera_mount(m[:3], m[3])
 
 
 def laser_mount(m) -> np.ndarray:
