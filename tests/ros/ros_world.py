@@ -35,3 +35,17 @@ def true_T_cam_marker(world_file) -> np.ndarray:
     T_world_marker = marker_pose(box, box.markers[0])
     T_world_cam = se2_transform(*spec.robot_start) @ CameraConfig().T_base_cam
     return np.linalg.inv(T_world_cam) @ T_world_marker
+
+
+def stop_process(proc, timeout: float = 20.0) -> None:
+    """End a node started by a test: SIGINT (its clean shutdown), then SIGKILL if it does not end in time."""
+    import signal
+    import subprocess
+
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()

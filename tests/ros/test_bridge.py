@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import importlib.util
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -15,7 +14,7 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from ros_world import CAMERA_RATE, CAMERA_SIZE, true_T_cam_marker  # noqa: E402
+from ros_world import CAMERA_RATE, CAMERA_SIZE, stop_process, true_T_cam_marker  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -133,13 +132,7 @@ def bridge(world_file, tmp_path_factory):
         yield probe, proc, log
     finally:
         probe.close()
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        stop_process(proc)
         for k, v in old.items():
             if v is None:
                 os.environ.pop(k, None)

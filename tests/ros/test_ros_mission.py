@@ -12,7 +12,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -20,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from ros_world import stop_process
 
 pytest.importorskip("rclpy")
 
@@ -37,16 +37,6 @@ RUN_FOLDER = {
 
 def _env(domain: int) -> dict:
     return dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-
-
-def _stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
 
 
 def _mission(out: Path, domain: int, log: Path, *extra: str) -> subprocess.Popen:
@@ -81,8 +71,8 @@ def test_the_mission_arrives_over_the_graph(tmp_path, world, seed):
     try:
         rc = mission.wait(timeout=400)
     finally:
-        _stop(mission)
-        _stop(sim)
+        stop_process(mission)
+        stop_process(sim)
     s = json.loads((out / "summary.json").read_text())
     assert rc == 0 and s["success"], (s["reason"], (tmp_path / "mission.log").read_text()[-2000:])
     assert RUN_FOLDER <= {p.name for p in out.iterdir()}
@@ -163,7 +153,7 @@ def test_a_scan_that_stops_stops_the_robot_and_ends_the_run(tmp_path):
             t += 0.02
         rc = mission.wait(timeout=5)
     finally:
-        _stop(mission)
+        stop_process(mission)
         robot.close()
     log = (tmp_path / "mission.log").read_text()
     assert (out / "summary.json").exists(), (rc, t, log[-3000:])

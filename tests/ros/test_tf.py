@@ -6,7 +6,6 @@ Needs the [ros] extra and tf2_msgs, which the set-up builds from ros/tf2_msgs (s
 from __future__ import annotations
 
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -20,7 +19,7 @@ pytest.importorskip(
     "tf2_msgs.msg", reason="tf2_msgs is not built: run scripts/build-tf2-msgs.sh (docs/ros.md, TF)"
 )
 
-from ros_world import CAMERA_SIZE  # noqa: E402
+from ros_world import CAMERA_SIZE, stop_process  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -140,13 +139,7 @@ def tf_seen(world_file, tmp_path_factory):
         yield listener, running, log
     finally:
         listener.close()
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        stop_process(proc)
 
 
 def test_tf_tree_is_connected(tf_seen):
