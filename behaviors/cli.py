@@ -87,7 +87,9 @@ def parse_args(argv=None) -> argparse.Namespace:
         help="set one config key, e.g. tree.standoff=0.4",
     )
     p.add_argument(
-        "--world", help=f"default | a world YAML file | random (seeded by --seed) (default: {d.world.source})"
+        "--world",
+        help="default | a world YAML file | random[:FAMILY] (seeded by --seed; FAMILY: apartment, the "
+        f"default, office, maze, hall) (default: {d.world.source})",
     )
     p.add_argument(
         "--seed",

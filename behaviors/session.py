@@ -73,10 +73,10 @@ class SimBackend:
 
     def __init__(self, cfg: MissionConfig):
         from sim.sensors import camera_config
-        from sim.world import World, load_world_spec, random_world_spec
+        from sim.world import World, world_spec_from_source
 
         src = cfg.world.source
-        spec = random_world_spec(cfg.seed) if src == "random" else load_world_spec(src)
+        spec = world_spec_from_source(src, cfg.seed)
         self.camera = cam = camera_config(cfg.camera.profile, cfg.camera.size, cfg.camera.rate)
         self.world = World(
             spec, seed=cfg.seed, camera_profile=cfg.camera.profile, gui=cfg.world.gui, camera=cam
@@ -88,6 +88,7 @@ class SimBackend:
             self.rig = DavisRig(self.world)
         self.sim = self.rig or self.world
         self.markers = self.world.markers
+        self.target_marker = self.world.target  # the world's target; its other markers are distractors
         self.bounds = self.world.bounds
         self.T_base_cam = cam.T_base_cam
         self.T_base_lidar = self.world.lidar_config.T_base_lidar
@@ -130,14 +131,18 @@ class Target(NamedTuple):
     truth: object | None  # the world's sim.markers.MarkerInfo (evaluation only)
 
 
-def resolve_target(cfg: MissionConfig, markers: list) -> Target:
-    """The target marker: what the config names, the rest from the world's first marker that matches it (or the
-    world's first marker when the config names none). A task needs a dictionary, an id and a size; perception
-    alone needs a dictionary and a size."""
+def resolve_target(cfg: MissionConfig, markers: list, world_target=None) -> Target:
+    """The target marker: what the config names, the rest from the world's marker that matches it: the world's
+    own target (``world_target``, the marker its spec names; the others are distractors) when it matches, else
+    the first that does (the world's target, or its first marker, when the config names none). A task needs a
+    dictionary, an id and a size; perception alone needs a dictionary and a size."""
     t = cfg.target
+    ordered = list(markers)
+    if world_target is not None:
+        ordered = [world_target] + [m for m in ordered if m is not world_target]
     same = [
         m
-        for m in markers
+        for m in ordered
         if (t.id is None or m.id == t.id) and (t.dictionary is None or m.dictionary == t.dictionary)
     ]
     m = same[0] if same else None
@@ -216,7 +221,7 @@ class MissionSession:
 
     def _build(self, cfg: MissionConfig, report_detections: bool) -> None:
         backend = self.backend
-        self.target = target = resolve_target(cfg, backend.markers)
+        self.target = target = resolve_target(cfg, backend.markers, getattr(backend, "target_marker", None))
         self.out.marker_size = target.size
         tree_cfg = dataclasses.replace(cfg.tree, target_id=-1 if target.id is None else target.id)
         #: the config as run: the target (and in simulation the camera's size and rate) filled in

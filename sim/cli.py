@@ -13,7 +13,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="eventbot-sim", description=__doc__)
     add_version(p)
     p.add_argument(
-        "--world", default="default", help="default | random (seeded by --seed) | a world YAML file"
+        "--world",
+        default="default",
+        help="default | random[:apartment|office|maze|hall] (seeded by --seed) | a world YAML file",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the run (sensor noise, random world)")
     p.add_argument("--out", default="out/sim", help="output folder")
@@ -55,9 +57,9 @@ def _simulate(a: argparse.Namespace) -> int:
 
     from sim.scripted import run_scripted
     from sim.sensors import camera_config
-    from sim.world import World, load_world_spec, random_world_spec
+    from sim.world import World, world_spec_from_source
 
-    spec = random_world_spec(a.seed) if a.world == "random" else load_world_spec(a.world)
+    spec = world_spec_from_source(a.world, a.seed)
     cam = camera_config(a.camera_profile, a.camera_size, a.camera_rate)
     cam = dataclasses.replace(cam, renderer=a.renderer)
     bar = tqdm(total=round(a.duration, 1), unit="sim s", disable=a.quiet, file=sys.stderr)

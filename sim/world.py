@@ -24,7 +24,6 @@ from sim.sensors import (
     WheelOdometry,
     camera_profile,
 )
-from sim.world_random import random_world_spec
 from sim.world_spec import (
     FLOOR_COLORS,
     FLOOR_TILE,
@@ -37,6 +36,7 @@ from sim.world_spec import (
     spec_from_dict,
     spec_to_dict,
 )
+from sim.worlds_random import FAMILIES, family_of, random_world_spec
 
 __all__ = [
     "World",
@@ -44,6 +44,8 @@ __all__ = [
     "WorldFileError",
     "load_world_spec",
     "random_world_spec",
+    "world_spec_from_source",
+    "FAMILIES",
     "spec_from_dict",
     "spec_to_dict",
     "MarkerInfo",
@@ -56,6 +58,13 @@ __all__ = [
 PHYSICS_HZ = 240  # pybullet's default time step
 
 
+def world_spec_from_source(source: str, seed: int = 0) -> WorldSpec:
+    """The world a source names: ``random`` / ``random:FAMILY`` (generated from ``seed``; families:
+    :data:`FAMILIES`), a shipped world's name or a world YAML file."""
+    family = family_of(source)
+    return random_world_spec(seed, family) if family is not None else load_world_spec(source)
+
+
 class World:
     """A running simulation. Use :meth:`step` to advance it and :meth:`close` (or ``with``) to end it.
 
@@ -63,7 +72,7 @@ class World:
     ``camera_profile`` (``sim``: 30 Hz, no latency; ``real-robot``: 1.7 Hz, 0.3-0.6 s latency, 5 % dropout);
     ``lidar``, ``odometry`` and ``robot`` override their defaults. ``gui=True`` opens pybullet's window.
     Attributes: ``time``, ``robot`` (``cmd_vel``), ``camera`` (``K``, ``T_base_cam``, ``render``), ``lidar``,
-    ``markers`` (ground truth), ``bounds``, ``start_pose``, ``spec``, ``client`` (the pybullet client id).
+    ``markers`` (ground truth), ``target`` (the marker the spec names as its target), ``bounds``, ``start_pose``, ``spec``, ``client`` (the pybullet client id).
     """
 
     def __init__(
@@ -114,6 +123,11 @@ class World:
             self._static("box", b.x, b.y, b.yaw, b.size, b.color)
             for m in b.markers:
                 self.markers.append(self._build_marker(b, m))
+        t = spec.target_marker
+        #: the marker the spec names as its target (its first one when it names none); the others distract
+        self.target = next(
+            (i for i in self.markers if t is not None and (i.dictionary, i.id) == (t.dictionary, t.id)), None
+        )
         self.start_pose = spec.robot_start
         self.robot = Robot(self.client, Path(self._tmp.name), spec.robot_start, robot)
         scene = None

@@ -110,6 +110,17 @@ class WorldSpec:
     robot_start: tuple[float, float, float] = (0.0, 0.0, 0.0)  # x, y, yaw (rad)
     explicit_bounds: tuple[float, float, float, float] | None = None
     source: str = field(default="<spec>", compare=False)
+    # (dictionary, id) of the marker the mission goes to; None: the first marker. The other markers are
+    # distractors, never to be approached (the random families other than apartment have some)
+    target: tuple[str, int] | None = None
+
+    @property
+    def target_marker(self) -> MarkerSpec | None:
+        """The marker the spec names as its target (or its first marker; None in a world without markers)."""
+        markers = [m for b in self.marker_boxes for m in b.markers]
+        if self.target is None:
+            return markers[0] if markers else None
+        return next((m for m in markers if (m.dictionary, m.id) == tuple(self.target)), None)
 
     @property
     def bounds(self) -> tuple[float, float, float, float]:
@@ -365,12 +376,24 @@ def spec_from_dict(data: Any, source: str = "<dict>") -> WorldSpec:
             "bounds",
             f"expected [xmin, ymin, xmax, ymax] with xmin < xmax and ymin < ymax, got {list(bounds)}",
         )
+    target = _target(top.child("target", top.get("target")), boxes) if "target" in top.data else None
     top.done()
-    spec = WorldSpec(name, walls, obstacles, boxes, tuple(rooms), start, bounds, source)
+    spec = WorldSpec(name, walls, obstacles, boxes, tuple(rooms), start, bounds, source, target)
     problem = start_problem(spec)
     if problem:
         robot.fail("start", problem)
     return spec
+
+
+def _target(n: _Node, boxes: tuple[MarkerBox, ...]) -> tuple[str, int]:
+    """``target: {dictionary: D, id: N}``: one of the world's markers."""
+    d = n.get("dictionary", kind="str")
+    i = n.get("id", kind="int")
+    n.done()
+    found = sum(m.dictionary == d and m.id == i for b in boxes for m in b.markers)
+    if found != 1:
+        n.fail("id", f"the target {d} id {i} must be on exactly one marker of marker_boxes, found {found}")
+    return d, i
 
 
 def _inside(x: float, y: float, rect: tuple[float, float, float, float]) -> bool:
@@ -480,6 +503,8 @@ def spec_to_dict(spec: WorldSpec) -> dict:
         }
         for b in spec.marker_boxes
     ]
+    if spec.target is not None:
+        d["target"] = {"dictionary": spec.target[0], "id": int(spec.target[1])}
     return d
 
 

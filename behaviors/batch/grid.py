@@ -27,8 +27,8 @@ from behaviors.batch.errors import BatchError
 from eventbot import configs
 from eventbot.errors import quote
 
-#: world families -> ``world.source``: the random apartments are today's one family
-FAMILIES = {"apartment": "random"}
+#: world families -> ``world.source`` (sim.worlds_random.FAMILIES: the random generator's families)
+FAMILIES = {"apartment": "random", "office": "random:office", "maze": "random:maze", "hall": "random:hall"}
 MAX_RUNS = 1_000_000
 
 
