@@ -26,6 +26,7 @@ FLAG_KEYS = {
     "max_sim_time": "max_sim_time",
     "gui": "world.gui",
     "event_camera": "events.enabled",
+    "faults": "faults.profile",
     "record": "output.record",
     "video": "output.video",
     "video_speedup": "output.video_speedup",
@@ -113,6 +114,13 @@ def parse_args(argv=None) -> argparse.Namespace:
     )
     p.add_argument(
         "--max-sim-time", type=positive_float, help=f"time budget in sim seconds (default: {d.max_sim_time})"
+    )
+    p.add_argument(
+        "--faults",
+        choices=["none", "mild", "harsh"],
+        help="simulated sensor and drive faults (dropped frames, exposure, wheel slip and radius bias, lidar "
+        "dropouts and spurious returns, latency jitter, sensor outages); each rate: --set faults.NAME=VALUE "
+        f"(default: {d.faults.profile})",
     )
     p.add_argument("--gui", action="store_const", const=True, help="open pybullet's window")
     p.add_argument(

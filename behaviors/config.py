@@ -28,7 +28,9 @@ class MissionError(BehaviorsError):
 
 @dataclass(frozen=True)
 class WorldConfig:
-    source: str = "default"  # "default", a world YAML file, or "random" (generated from the run's seed)
+    # "default", a world YAML file, or "random[:FAMILY]" (generated from the run's seed; FAMILY: apartment, the
+    # default, office, maze or hall: sim.worlds_random)
+    source: str = "default"
     gui: bool = False  # open pybullet's window
 
 
@@ -71,6 +73,44 @@ class TargetConfig:
         s = self.marker_size
         if s is not None and not (math.isfinite(s) and s > 0):
             raise MissionError(f"target.marker_size must be a positive number of metres, got {s!r}")
+
+
+FAULT_PROFILES = ("none", "mild", "harsh")  # sim.faults.FAULT_PROFILES: the rates of each
+
+
+@dataclass(frozen=True)
+class FaultsConfig:
+    """Simulated sensor and drive faults (sim.faults): a profile, and any rate of it replaced (None: the
+    profile's). The run folder's config holds every rate as run."""
+
+    profile: str = "none"  # none | mild | harsh
+    camera_drop_rate: float | None = None  # fraction of camera frames dropped, in bursts
+    camera_drop_burst: float | None = None  # frames, mean burst length
+    exposure_rate: float | None = None  # 1/s, exposure changes
+    exposure_duration: float | None = None  # s
+    exposure_gain: float | None = None  # gain log-uniform in [1/g, g]
+    slip_rate: float | None = None  # 1/s, wheel slip bursts
+    slip_duration: float | None = None  # s
+    slip_magnitude: float | None = None  # extra spin of the slipping wheel, relative
+    wheel_radius_bias: float | None = None  # true wheel radius against the nominal, relative
+    lidar_drop_rate: float | None = None  # fraction of lidar beams dropped (NaN)
+    lidar_spurious_rate: float | None = None  # fraction of lidar beams with a spurious short return
+    lidar_spurious_range: float | None = None  # m
+    latency_jitter: float | None = None  # s, extra delivery delay of frames and scans (uniform)
+    outage_rate: float | None = None  # 1/s, a sensor (camera, lidar or odometry) stops
+    outage_duration: float | None = None  # s
+
+    def __post_init__(self):
+        if self.profile not in FAULT_PROFILES:
+            raise MissionError(
+                f"faults.profile must be one of {', '.join(FAULT_PROFILES)}, got {self.profile!r}"
+            )
+        for name, v in self.rates().items():
+            if v is not None and not (isinstance(v, int | float) and math.isfinite(v)):
+                raise MissionError(f"faults.{name} must be a finite number, got {v!r}")
+
+    def rates(self) -> dict[str, float | None]:
+        return {k: v for k, v in vars(self).items() if k != "profile"}
 
 
 @dataclass(frozen=True)
@@ -132,6 +172,7 @@ class MissionConfig:
     grid: GridConfig = field(default_factory=GridConfig)
     slam: SlamConfig = field(default_factory=SlamConfig)
     events: EventsConfig = field(default_factory=EventsConfig)
+    faults: FaultsConfig = field(default_factory=FaultsConfig)
     output: OutputConfig = field(default_factory=OutputConfig)
 
     def __post_init__(self):

@@ -78,6 +78,11 @@ def summarise(session, wall: float, cpu: float) -> dict:
         camera_profile=cfg.camera.profile,
         target={"dictionary": target.dictionary, "id": target.id, "size": target.size},
     )
+    s["faults"] = {"profile": cfg.faults.profile, **getattr(session.backend, "fault_summary", dict)()}
+    guard = next((b for b in session.root.iterate() if b.name == "Sensors_Fresh?"), None)
+    s["stale_pauses"] = (
+        guard.pauses if guard is not None else 0
+    )  # the task stopped for stale lidar / odometry
     return s
 
 

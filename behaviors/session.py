@@ -72,14 +72,21 @@ class SimBackend:
     robot (:class:`~behaviors.interface.RobotBackend`)."""
 
     def __init__(self, cfg: MissionConfig):
+        from sim.faults import fault_config
         from sim.sensors import camera_config
         from sim.world import World, world_spec_from_source
 
         src = cfg.world.source
         spec = world_spec_from_source(src, cfg.seed)
         self.camera = cam = camera_config(cfg.camera.profile, cfg.camera.size, cfg.camera.rate)
+        self.faults = fault_config(cfg.faults.profile, **cfg.faults.rates())
         self.world = World(
-            spec, seed=cfg.seed, camera_profile=cfg.camera.profile, gui=cfg.world.gui, camera=cam
+            spec,
+            seed=cfg.seed,
+            camera_profile=cfg.camera.profile,
+            gui=cfg.world.gui,
+            camera=cam,
+            faults=self.faults,
         )
         self.rig = None
         if cfg.events.enabled:  # the DAVIS is polled after every physics step
@@ -101,11 +108,18 @@ class SimBackend:
         return float(self.world.time)
 
     def resolved(self, cfg: MissionConfig) -> MissionConfig:
-        """``cfg`` with the camera's size and rate as simulated."""
+        """``cfg`` with the camera's size and rate and the fault rates as simulated."""
         cam = self.camera
         return dataclasses.replace(
-            cfg, camera=dataclasses.replace(cfg.camera, size=(cam.width, cam.height), rate=cam.rate_hz)
+            cfg,
+            camera=dataclasses.replace(cfg.camera, size=(cam.width, cam.height), rate=cam.rate_hz),
+            faults=dataclasses.replace(cfg.faults, **dataclasses.asdict(self.faults)),
         )
+
+    def fault_summary(self) -> dict:
+        """What the simulated faults did (sim.faults.Faults.summary), for the run's summary."""
+        f = self.world.faults
+        return {} if f is None else f.summary()
 
     def send_velocity(self, v: float, w: float) -> None:
         self.world.robot.cmd_vel(v, w)
@@ -171,12 +185,15 @@ def _check_target(dictionary: str, target_id: int | None, size: float) -> None:
         raise MissionError(f"target marker id {target_id} is not in {dictionary}: expected 0..{n - 1}")
 
 
-def detector_factory(dictionary: str, size: float) -> Callable:
-    """``make(image) -> ArucoDetector`` for the camera of the first image (its intrinsics and size)."""
+def detector_factory(dictionary: str, size: float, target_id: int | None = None) -> Callable:
+    """``make(image) -> ArucoDetector`` for the camera of the first image (its intrinsics and size). With
+    ``target_id`` only the target's pose is refined (``ArucoConfig.pose_ids``: the tree uses no other marker's
+    pose; the others keep the pose of their corners), which is most of a frame's detection time."""
     from perception.aruco import ArucoConfig, ArucoDetector
     from perception.camera import CameraModel
 
-    cfg = ArucoConfig(dictionary=dictionary, marker_size=size)
+    pose_ids = None if target_id is None else (int(target_id),)
+    cfg = ArucoConfig(dictionary=dictionary, marker_size=size, pose_ids=pose_ids)
 
     def make(img):
         h, w = np.asarray(img.rgb).shape[:2]
@@ -243,7 +260,7 @@ class MissionSession:
             tree_cfg, cfg.max_sim_time or math.inf, task=cfg.task, event_camera=cfg.events.enabled
         )
         self.bt = py_trees.trees.BehaviourTree(self.tree.root)
-        factory = detector_factory(target.dictionary, target.size)
+        factory = detector_factory(target.dictionary, target.size, target.id)
         if self.out.sinks and report_detections:
             factory = recording_detector_factory(factory, self.out)
         self.bt.setup(

@@ -35,6 +35,13 @@ class RobotConfig:
     max_alpha: float = 3.5  # rad/s^2, kobuki_node velocity smoother defaults
     wheel_torque: float = 4.0  # N m, generous stall torque so that the limits above bind, not the motors
     wheel_friction: float = 1.0  # rubber on floor
+    # the wheels' true radius is (1 + bias) x wheel_radius, the nominal one the motor commands and the odometry
+    # assume (a worn or mis-measured tyre: sim.faults)
+    wheel_radius_bias: float = 0.0
+
+    @property
+    def true_wheel_radius(self) -> float:
+        return self.wheel_radius * (1.0 + self.wheel_radius_bias)
 
 
 def _cylinder_inertia(m: float, r: float, h: float) -> tuple[float, float, float]:
@@ -44,7 +51,7 @@ def _cylinder_inertia(m: float, r: float, h: float) -> tuple[float, float, float
 
 def robot_urdf(cfg: RobotConfig) -> str:
     """URDF text of the robot. The root link's origin lies on the wheel axis, midway between the wheels."""
-    r, sep = cfg.wheel_radius, cfg.wheel_separation
+    r, sep = cfg.true_wheel_radius, cfg.wheel_separation
     body_mass = cfg.mass - 2 * cfg.wheel_mass
     body_z = cfg.base_clearance + cfg.base_height / 2 - r  # body centre above the wheel axis
     bi = _cylinder_inertia(body_mass, cfg.base_radius, cfg.base_height)
@@ -110,7 +117,7 @@ class Robot:
         x, y, yaw = start
         self.body = pb.loadURDF(
             str(path),
-            [x, y, self.cfg.wheel_radius],
+            [x, y, self.cfg.true_wheel_radius],
             pb.getQuaternionFromEuler([0, 0, yaw]),
             physicsClientId=client,
         )
@@ -171,7 +178,7 @@ class Robot:
             return  # the motors keep their targets
         self._applied = (v, w)
         half = self.cfg.wheel_separation / 2
-        r = self.cfg.wheel_radius
+        r = self.cfg.wheel_radius  # nominal: a biased true radius drives faster or slower than commanded
         self._pb.setJointMotorControlArray(
             self.body,
             list(self.wheel_joints),
@@ -198,5 +205,5 @@ class Robot:
         T[:3, :3] = np.asarray(self._pb.getMatrixFromQuaternion(orn)).reshape(3, 3)
         T[:3, 3] = pos
         # the root frame reported by pybullet is the centre of mass; the base frame is on the floor below the axle
-        T[:3, 3] += T[:3, 2] * (self.cfg.com_below_axle - self.cfg.wheel_radius)
+        T[:3, 3] += T[:3, 2] * (self.cfg.com_below_axle - self.cfg.true_wheel_radius)
         return T

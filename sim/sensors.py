@@ -1,7 +1,8 @@
 """Simulated sensors: an RGB camera with rate, latency and dropout, a 2-D lidar, and wheel odometry.
 
 Each sensor is polled after every physics step with the sim time; it captures when a reading is due and returns the
-readings whose delivery time has come. All noise comes from the world's one seeded ``numpy.random.Generator``.
+readings whose delivery time has come. All noise comes from the world's one seeded ``numpy.random.Generator``, and
+so do the faults of :mod:`sim.faults` each sensor is handed (none by default).
 """
 
 from __future__ import annotations
@@ -185,10 +186,13 @@ class _Schedule:
 
 
 class Camera:
-    def __init__(self, cfg: CameraConfig, client: int, rng: np.random.Generator, scene=None):
+    def __init__(self, cfg: CameraConfig, client: int, rng: np.random.Generator, scene=None, faults=None):
+        """``faults``: a :class:`sim.faults.Faults` (dropped bursts, exposure, latency jitter, outages) or None."""
         if cfg.renderer == "raster" and scene is None:
             raise ValueError("Camera: the 'raster' renderer needs the scene (sim.raster.scene_from_spec)")
         self.cfg, self._client, self._rng, self._scene = cfg, client, rng, scene
+        self._faults = faults
+        self.frames_silent = 0  # due frames not taken: the camera was in an outage
         self.K = cfg.K
         self.T_base_cam = cfg.T_base_cam
         self._schedule = _Schedule(cfg.rate_hz)
@@ -205,7 +209,12 @@ class Camera:
 
     def poll(self, t: float, T_world_base: np.ndarray) -> list[CameraImage]:
         if self.cfg.enabled and self._schedule.due(t):
-            if self.cfg.dropout > 0 and self._rng.random() < self.cfg.dropout:
+            f = self._faults
+            if f is not None and f.silent("camera", t):
+                self.frames_silent += 1
+            elif self.cfg.dropout > 0 and self._rng.random() < self.cfg.dropout:
+                self.frames_dropped += 1
+            elif f is not None and f.drop_frame():
                 self.frames_dropped += 1
             else:
                 self._pending.append(self._capture(t, T_world_base))
@@ -222,6 +231,9 @@ class Camera:
         latency = c.latency_s
         if c.latency_jitter_s > 0:
             latency += self._rng.uniform(-c.latency_jitter_s, c.latency_jitter_s)
+        if self._faults is not None:
+            rgb = self._faults.expose(rgb, t)
+            latency += self._faults.delay()
         return CameraImage(
             t=t + latency,
             stamp=t,
@@ -258,20 +270,37 @@ class Camera:
 
 
 class Lidar:
-    def __init__(self, cfg: LidarConfig, client: int, rng: np.random.Generator):
+    def __init__(self, cfg: LidarConfig, client: int, rng: np.random.Generator, faults=None):
+        """``faults``: a :class:`sim.faults.Faults` (dropped beams, spurious returns, latency jitter, outages)."""
         self.cfg, self._client, self._rng = cfg, client, rng
+        self._faults = faults
         self.T_base_lidar = cfg.T_base_lidar
         self.angles = cfg.angles
         self._dirs = np.stack([np.cos(self.angles), np.sin(self.angles), np.zeros_like(self.angles)], axis=1)
         self._schedule = _Schedule(cfg.rate_hz)
+        self._pending: list[tuple[float, LidarScan]] = []  # (delivery time, scan) delayed by latency jitter
+        self.scans_silent = 0  # due scans not taken: the lidar was in an outage
 
     def is_due(self, t: float) -> bool:
         return self.cfg.enabled and self._schedule.peek(t)
 
-    def poll(self, t: float, T_world_base: np.ndarray) -> list[LidarScan]:
-        if not (self.cfg.enabled and self._schedule.due(t)):
-            return []
-        return [self.scan(t, T_world_base)]
+    @property
+    def has_pending(self) -> bool:
+        return bool(self._pending)
+
+    def poll(self, t: float, T_world_base: np.ndarray | None) -> list[LidarScan]:
+        """The scans delivered at ``t``: the one due now (taken from ``T_world_base``) and delayed ones."""
+        f = self._faults
+        if self.cfg.enabled and self._schedule.due(t):
+            if f is not None and f.silent("lidar", t):
+                self.scans_silent += 1
+            else:
+                scan = self.scan(t, T_world_base)
+                self._pending.append((t + (f.delay() if f is not None else 0.0), scan))
+        ready = [s for d, s in self._pending if d <= t + 1e-9]
+        if ready:
+            self._pending = [(d, s) for d, s in self._pending if d > t + 1e-9]
+        return ready
 
     def true_ranges(self, T_world_base: np.ndarray) -> np.ndarray:
         """Noise-free ranges (inf: no hit within range_max), from batched ray tests."""
@@ -293,6 +322,8 @@ class Lidar:
         valid = np.isfinite(r) & (r >= c.range_min)
         out = np.where(valid, np.clip(r + noise, c.range_min, c.range_max), r)
         out[np.isfinite(r) & (r < c.range_min)] = -np.inf
+        if self._faults is not None:
+            out = self._faults.corrupt_scan(out, c.range_min)
         return LidarScan(
             t,
             self.angles.copy(),
@@ -315,8 +346,11 @@ class WheelOdometry:
         start: tuple[float, float, float],
         wheel_angles: tuple[float, float],
         rng: np.random.Generator,
+        faults=None,
     ):
+        """``faults``: a :class:`sim.faults.Faults` (slip bursts, outages) or None."""
         self.cfg, self._rng = cfg, rng
+        self._faults = faults
         self._r = wheel_radius * (1.0 + cfg.wheel_radius_error)
         self._sep = wheel_separation * (1.0 + cfg.separation_error)
         self._x, self._y, self._yaw = (float(v) for v in start)
@@ -333,9 +367,14 @@ class WheelOdometry:
     def poll(self, t: float, wheel_angles: tuple[float, float]) -> list[Odometry]:
         if not self._schedule.due(t):
             return []
+        f = self._faults
+        if f is not None and f.silent("odometry", t):
+            return []  # the ticks go on counting: the next reading holds the whole increment
         ticks = self._quantise(wheel_angles)
         d = (ticks - self._ticks) * (2 * math.pi / self.cfg.ticks_per_rev) * self._r
         self._ticks = ticks
+        if f is not None:
+            d = d * np.asarray(f.slip_factors(t))  # a slipping wheel spins further than it rolls
         if self.cfg.slip_std > 0:
             d = d * (1.0 + self._rng.normal(0.0, self.cfg.slip_std, 2))
         ds = 0.5 * (d[0] + d[1])

@@ -6,6 +6,7 @@ step, in delivery-time order. Headless (pybullet DIRECT) unless ``gui=True``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tempfile
 from pathlib import Path
@@ -13,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from perception.readings import CameraImage, LidarScan, Odometry, SensorBatch
+from sim.faults import FaultConfig, Faults
 from sim.markers import MarkerInfo, add_marker_body, write_marker_assets
 from sim.robot import Robot, RobotConfig
 from sim.sensors import (
@@ -70,7 +72,8 @@ class World:
 
     ``seed`` seeds the one generator of all sensor noise; ``camera`` (a :class:`CameraConfig`) overrides the named
     ``camera_profile`` (``sim``: 30 Hz, no latency; ``real-robot``: 1.7 Hz, 0.3-0.6 s latency, 5 % dropout);
-    ``lidar``, ``odometry`` and ``robot`` override their defaults. ``gui=True`` opens pybullet's window.
+    ``lidar``, ``odometry`` and ``robot`` override their defaults; ``faults`` (a :class:`sim.faults.FaultConfig`)
+    adds sensor and drive faults. ``gui=True`` opens pybullet's window.
     Attributes: ``time``, ``robot`` (``cmd_vel``), ``camera`` (``K``, ``T_base_cam``, ``render``), ``lidar``,
     ``markers`` (ground truth), ``target`` (the marker the spec names as its target), ``bounds``, ``start_pose``, ``spec``, ``client`` (the pybullet client id).
     """
@@ -85,6 +88,7 @@ class World:
         lidar: LidarConfig | None = None,
         odometry: OdometryConfig | None = None,
         robot: RobotConfig | None = None,
+        faults: FaultConfig | None = None,
     ):
         import pybullet as pb
 
@@ -129,14 +133,21 @@ class World:
             (i for i in self.markers if t is not None and (i.dictionary, i.id) == (t.dictionary, t.id)), None
         )
         self.start_pose = spec.robot_start
+        self.fault_config = faults or FaultConfig()
+        #: the running faults (sim.faults.Faults; None without any), drawn from the world's generator
+        self.faults = Faults(self.fault_config, self.rng) if self.fault_config.any else None
+        if self.fault_config.wheel_radius_bias:
+            robot = dataclasses.replace(
+                robot or RobotConfig(), wheel_radius_bias=self.fault_config.wheel_radius_bias
+            )
         self.robot = Robot(self.client, Path(self._tmp.name), spec.robot_start, robot)
         scene = None
         if self.camera_config.renderer == "raster":
             from sim.raster import scene_from_spec
 
             scene = scene_from_spec(spec, FLOOR_TILE)
-        self.camera = Camera(self.camera_config, self.client, self.rng, scene)
-        self.lidar = Lidar(self.lidar_config, self.client, self.rng)
+        self.camera = Camera(self.camera_config, self.client, self.rng, scene, self.faults)
+        self.lidar = Lidar(self.lidar_config, self.client, self.rng, self.faults)
         self.odometry = WheelOdometry(
             self.odometry_config,
             self.robot.cfg.wheel_radius,
@@ -144,6 +155,7 @@ class World:
             spec.robot_start,
             self.robot.wheel_angles(),
             self.rng,
+            self.faults,
         )
         self._n = 0  # physics steps taken
         self._t_target = 0.0
@@ -173,13 +185,14 @@ class World:
             if self.odometry.is_due(t):
                 out.odometry += self.odometry.poll(t, self.robot.wheel_angles())
             T = None
-            if self.lidar.is_due(t):
-                T = self.robot.T_world_base()
+            if self.lidar.is_due(t) or self.lidar.has_pending:
+                T = self.robot.T_world_base() if self.lidar.is_due(t) else None
                 out.scans += self.lidar.poll(t, T)
             if self.camera.is_due(t) or self.camera.has_pending:
                 T = self.robot.T_world_base() if T is None else T
                 out.images += self.camera.poll(t, T)
         out.images.sort(key=lambda r: r.t)  # delivery order (latency jitter can swap two frames)
+        out.scans.sort(key=lambda r: r.t)  # capture order (the faults' latency jitter can swap two scans)
         return out
 
     # ------------------------------------------------------------------------------------------------ truth
