@@ -146,6 +146,10 @@ class OccupancyGrid:
         )
 
     # --- update ------------------------------------------------------------------------------------
+    def clear(self) -> None:
+        """Every cell back to unknown (log-odds 0), in place (a rebuild from corrected poses starts here)."""
+        self.logodds[:] = 0.0
+
     def integrate_scan(
         self,
         sensor_pose: tuple[float, float, float],

@@ -18,6 +18,7 @@ from scipy.spatial import cKDTree
 
 from perception.errors import PerceptionError
 from perception.mapping import OccupancyGrid
+from perception.pose_graph import PoseGraph
 
 
 class SlamError(PerceptionError):
@@ -60,13 +61,33 @@ def se3_from_se2(pose, z: float = 0.0) -> np.ndarray:
     return T
 
 
-# --- ICP --------------------------------------------------------------------------------------------------------
+# --- ICP ---------------------------------------------------------------------------------------------------------
+class Degeneracy(NamedTuple):
+    """Eigen-decomposition of a point-to-line Hessian J^T J (Zhang, Kaess & Singh 2016), with the rotation
+    expressed as the arc (m) it moves a point at ``scale`` m (the RMS range of the scan), so that the three
+    eigenvalues compare: each is the number of points with a unit normal along its direction (point-equivalents).
+    Directions with an eigenvalue below the threshold are the ones the scan does not constrain."""
+
+    eigenvalues: np.ndarray  # (3,), ascending
+    directions: np.ndarray  # 3 x 3, column i: unit eigenvector of eigenvalue i in (x, y, scale * yaw)
+    degenerate: np.ndarray  # (3,) bool: eigenvalue below the threshold
+    scale: float  # m
+
+    @property
+    def n_degenerate(self) -> int:
+        return int(self.degenerate.sum())
+
+
 class IcpResult(NamedTuple):
     T: np.ndarray  # 3 x 3, maps source points into the target frame
     rmse: float  # of the inlier correspondences (m)
     inlier_fraction: float
     iterations: int
     converged: bool
+    # point-to-line only: J^T J of the last iteration's inliers (per unit of lidar variance), for a pose change
+    # (dx, dy, dyaw) in target-frame axes about the matched pose's position; None for point-to-point
+    information: np.ndarray | None = None
+    degeneracy: Degeneracy | None = None
 
 
 def _kabsch_2d(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
@@ -83,25 +104,64 @@ def _kabsch_2d(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
     return T
 
 
-def _point_to_line_step(
-    src: np.ndarray, dst: np.ndarray, normals: np.ndarray, prior: tuple[float, np.ndarray] | None = None
-) -> np.ndarray:
-    """Linearised least squares for (dx, dy, dtheta) minimising sum (n . (R p + t - q))^2.
-
-    With ``prior`` = (weight, e): plus weight * |delta + e|^2, a pull of the pose towards a prediction that lies
-    at -e from the current estimate (coordinates centred on the robot, so delta is the pose change itself)."""
+def point_to_line_system(
+    src: np.ndarray, dst: np.ndarray, normals: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(J^T J, J^T r) of sum (n . (R p + t - q))^2 linearised at the identity, for (dx, dy, dtheta)."""
     a = normals[:, 1] * src[:, 0] - normals[:, 0] * src[:, 1]  # d/dtheta of n . (R p) at theta = 0
     J = np.stack([normals[:, 0], normals[:, 1], a], axis=1)
     r = np.einsum("ij,ij->i", normals, dst - src)
-    H = J.T @ J + 1e-9 * np.eye(3)
-    g = J.T @ r
+    return J.T @ J, J.T @ r
+
+
+def degeneracy(H: np.ndarray, threshold: float, scale: float) -> Degeneracy:
+    """The directions of a point-to-line Hessian ``H`` (for (dx, dy, dtheta)) with fewer than ``threshold``
+    point-equivalents of information; ``scale`` (m) turns the rotation into an arc length."""
+    D = np.diag([1.0, 1.0, 1.0 / max(scale, 1e-6)])
+    lam, V = np.linalg.eigh(D @ H @ D)
+    return Degeneracy(lam, V, lam < threshold, float(scale))
+
+
+def _remap_degenerate(delta: np.ndarray, e: np.ndarray, deg: Degeneracy) -> np.ndarray:
+    """Solution remapping: the components of ``delta`` along the degenerate directions replaced by the prior's
+    (the step ``-e`` that goes back to the odometry prediction); the constrained ones kept."""
+    D = np.array([1.0, 1.0, deg.scale])  # (x, y, yaw) -> (x, y, scale * yaw)
+    x, prior = delta * D, -np.asarray(e) * D
+    for i in np.flatnonzero(deg.degenerate):
+        v = deg.directions[:, i]
+        x = x + v * (v @ prior - v @ x)
+    return x / D
+
+
+def _point_to_line_step(
+    src: np.ndarray,
+    dst: np.ndarray,
+    normals: np.ndarray,
+    prior: tuple[float, np.ndarray] | None = None,
+    degeneracy_threshold: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray, Degeneracy | None]:
+    """Linearised least squares for (dx, dy, dtheta) minimising sum (n . (R p + t - q))^2; returns the step (3 x 3),
+    the scan's J^T J and, with ``degeneracy_threshold`` > 0, its degeneracy.
+
+    With ``prior`` = (weight, e): plus weight * |delta + e|^2, a pull of the pose towards a prediction that lies
+    at -e from the current estimate (coordinates centred on the robot, so delta is the pose change itself).
+    With ``degeneracy_threshold`` > 0 the step along the directions the scan does not constrain is the prior's
+    (the prediction's), whatever the weight."""
+    H_scan, g = point_to_line_system(src, dst, normals)
+    H = H_scan + 1e-9 * np.eye(3)
+    e = np.zeros(3) if prior is None else np.asarray(prior[1], dtype=np.float64)
     if prior is not None:
-        w, e = prior
-        H = H + w * np.eye(3)
-        g = g - w * np.asarray(e)
-    dx, dy, th = np.linalg.solve(H, g)
+        H = H + prior[0] * np.eye(3)
+        g = g - prior[0] * e
+    delta = np.linalg.solve(H, g)
+    deg = None
+    if degeneracy_threshold > 0:
+        deg = degeneracy(H_scan, degeneracy_threshold, float(np.sqrt(np.mean(np.sum(src**2, axis=1)))))
+        if deg.degenerate.any():
+            delta = _remap_degenerate(delta, e, deg)
+    dx, dy, th = delta
     c, s = np.cos(th), np.sin(th)
-    return np.array([[c, -s, dx], [s, c, dy], [0.0, 0.0, 1.0]])
+    return np.array([[c, -s, dx], [s, c, dy], [0.0, 0.0, 1.0]]), H_scan, deg
 
 
 def estimate_normals(points: np.ndarray, tree: cKDTree, k: int = 6) -> np.ndarray:
@@ -112,6 +172,13 @@ def estimate_normals(points: np.ndarray, tree: cKDTree, k: int = 6) -> np.ndarra
     cov = np.einsum("nki,nkj->nij", nb, nb)
     _, vecs = np.linalg.eigh(cov)
     return vecs[:, :, 0]  # eigenvector of the smallest eigenvalue
+
+
+def _prior_offset(T: np.ndarray, init: np.ndarray) -> np.ndarray:
+    """(x, y, yaw) of the current estimate ``T`` minus the prediction ``init`` (the prior's e)."""
+    e = np.array([T[0, 2] - init[0, 2], T[1, 2] - init[1, 2], 0.0])
+    e[2] = float(wrap_angle(np.arctan2(T[1, 0], T[0, 0]) - np.arctan2(init[1, 0], init[0, 0])))
+    return e
 
 
 def icp_2d(
@@ -125,19 +192,24 @@ def icp_2d(
     tolerance: float = 1e-5,
     target_normals: np.ndarray | None = None,
     prior_weight: float = 0.0,
+    degeneracy_threshold: float = 0.0,
 ) -> IcpResult:
     """ICP of N x 2 ``source`` onto ``target``; the gate shrinks from max to min correspondence.
 
     Point-to-point (Kabsch step) by default; point-to-line when ``target_normals`` are given (Censi's PL-ICP
     metric, much less biased on sparse wall samples). ``prior_weight`` > 0 (point-to-line only) keeps the pose
     near ``init`` where the scan does not constrain it (a corridor along its axis): the weight is
-    (lidar noise / prior standard deviation)^2 per unit of the summed squared residuals."""
+    (lidar noise / prior standard deviation)^2 per unit of the summed squared residuals.
+    ``degeneracy_threshold`` > 0 (point-to-line only): the directions with fewer point-equivalents of
+    information than that (see :class:`Degeneracy`) are taken from ``init`` alone (solution remapping)."""
     T = np.eye(3) if init is None else np.asarray(init, dtype=np.float64).copy()
+    T0 = T.copy()
     src = np.asarray(source, dtype=np.float64)
     if src.ndim != 2 or src.shape[1] != 2 or len(src) < 3:
         raise SlamError(f"icp_2d: source must be N x 2 with N >= 3, got {src.shape}")
     gate = max_correspondence
     rmse, frac, converged, it = np.inf, 0.0, False, 0
+    info, deg = None, None
     for it in range(1, max_iterations + 1):  # noqa: B007
         moved = src @ T[:2, :2].T + T[:2, 2]
         d, idx = target_tree.query(moved, distance_upper_bound=gate)
@@ -152,11 +224,11 @@ def icp_2d(
             n = target_normals[idx[ok]]
             c = T[:2, 2].copy()  # centre on the robot: the increment is then the pose change itself
             prior = None
-            if prior_weight > 0 and init is not None:
-                e = np.array([c[0] - init[0, 2], c[1] - init[1, 2], 0.0])
-                e[2] = float(wrap_angle(np.arctan2(T[1, 0], T[0, 0]) - np.arctan2(init[1, 0], init[0, 0])))
-                prior = (prior_weight, e)
-            dl = _point_to_line_step(moved[ok] - c, target[idx[ok]] - c, n, prior)
+            if (prior_weight > 0 and init is not None) or degeneracy_threshold > 0:
+                prior = (prior_weight if init is not None else 0.0, _prior_offset(T, T0))
+            dl, info, deg = _point_to_line_step(
+                moved[ok] - c, target[idx[ok]] - c, n, prior, degeneracy_threshold
+            )
             dT = dl.copy()
             dT[:2, 2] = dl[:2, 2] + c - dl[:2, :2] @ c  # back to map coordinates
             rmse = float(np.sqrt(np.mean(np.einsum("ij,ij->i", n, target[idx[ok]] - moved[ok]) ** 2)))
@@ -166,7 +238,7 @@ def icp_2d(
         if step < tolerance and gate <= min_correspondence:
             converged = True
             break
-    return IcpResult(T, rmse, frac, it, converged)
+    return IcpResult(T, rmse, frac, it, converged, info, deg)
 
 
 # --- SLAM -------------------------------------------------------------------------------------------------------
@@ -199,6 +271,37 @@ class SlamConfig:
     max_correction_translation: float = 0.25  # m, reject corrections larger than this w.r.t. odometry
     max_correction_rotation: float = np.radians(10.0)
     min_range: float = 0.15  # m, returns closer than this are the robot itself
+    # Degeneracy-aware matching (Zhang, Kaess & Singh 2016, solution remapping): the directions of the scan match's
+    # point-to-line Hessian with fewer point-equivalents of information than this (rotation as arc length at the
+    # scan's RMS range) take the odometry prediction instead of the scan's pull. A scan along a featureless
+    # corridor has ~5 along the axis (normal noise alone), a room 70 or more in every direction; 15 still counts
+    # a door jamb or two as unconstrained. 0: off (the prior alone holds such directions).
+    degeneracy_threshold: float = 15.0
+    # Loop closure: every keyframe is matched against the keyframes before it (the sequential edge) and against
+    # earlier keyframes near its pose but far along the path (the loop edges, kept if the fit verifies); the
+    # keyframe pose graph is optimised with GTSAM, and the submap and the grid are rebuilt from the corrected
+    # keyframes (the grid from every scan, stored with its pose relative to its keyframe).
+    loop_closure: bool = True
+    loop_search_radius: float = 1.5  # m between the poses: drift larger than this is not looked for
+    loop_min_path: float = 5.0  # m of path between the two keyframes (nearer ones are the local map's)
+    loop_local_keyframes: int = 4  # keyframes each side of a candidate (before a new keyframe) in its submap
+    loop_max_correspondence: float = (
+        0.5  # m, initial gate of the verification ICP (the drift it can take back)
+    )
+    loop_min_inlier_fraction: float = (
+        0.7  # of the scan's points within the final gate (the place is the same)
+    )
+    loop_max_rmse: float = 0.03  # m, point-to-line RMS of the fit (lidar noise 0.01 m)
+    # information of a match edge: J^T J / sigma^2, sigma inflated from the lidar's 0.01 m because the residuals
+    # of neighbouring points on a wall are correlated (the map's own sampling), not independent
+    loop_match_sigma: float = 0.05
+    # the sequential edge also carries the odometry's information (what holds it where the match is degenerate):
+    # standard deviations per metre travelled (Kobuki-like odometry: ~1-2 % of distance, ~1 deg per metre)
+    odom_sigma_per_m: float = 0.02
+    odom_yaw_sigma_per_m: float = np.radians(1.0)
+    odom_sigma_floor: float = 0.005  # m / rad, added: an edge of no travel is not exact
+    # a keyframe that moves less than this (m, or rad) in the optimisation does not move (no rebuild for noise)
+    loop_apply_threshold: float = 0.01
 
 
 class SlamUpdate(NamedTuple):
@@ -208,12 +311,35 @@ class SlamUpdate(NamedTuple):
     matched: bool
     rmse: float
     keyframe: bool
+    degenerate: int = 0  # directions of the scan match taken from odometry (SlamConfig.degeneracy_threshold)
+    loop_closed: bool = False  # a loop closure moved the keyframes (and the pose) at this scan
 
 
 class Keyframe(NamedTuple):
     t: float
     pose: np.ndarray
     points_map: np.ndarray  # N x 2
+    points_base: np.ndarray | None = None  # N x 2, the same points in the base frame (moved with the pose)
+
+
+class LoopClosure(NamedTuple):
+    t: float
+    old: int  # index of the earlier keyframe
+    new: int  # index of the keyframe that revisited it
+    relative: np.ndarray  # verified pose of the new keyframe in the frame of the old one
+    rmse: float
+
+
+class _StoredScan(NamedTuple):
+    """One scan as the grid needs it again after a correction: its pose relative to its keyframe."""
+
+    keyframe: int  # index into keyframes (-1: before the first keyframe, ``relative`` is in the map frame)
+    relative: np.ndarray  # (x, y, yaw) of the base in the keyframe's frame
+    angles: np.ndarray  # float32
+    ranges: np.ndarray  # float32
+    range_max: float
+    range_min: float
+    lidar: np.ndarray  # (x, y, yaw) of the lidar in the base frame
 
 
 def _voxel_down(points: np.ndarray, voxel: float) -> np.ndarray:
@@ -224,8 +350,31 @@ def _voxel_down(points: np.ndarray, voxel: float) -> np.ndarray:
     return points[np.sort(first)]
 
 
+def _transform(points: np.ndarray, pose) -> np.ndarray:
+    return points @ se2_matrix(pose)[:2, :2].T + np.asarray(pose, dtype=np.float64)[:2]
+
+
+def match_information(res: IcpResult, pose, sigma: float) -> np.ndarray:
+    """Information (3 x 3) of the pose a point-to-line match ``res`` found, in the body frame of ``pose`` (the
+    tangent space of GTSAM's Pose2): J^T J / sigma^2 with the degenerate directions' information removed (they
+    came from the initial guess, not from the scan)."""
+    H = np.asarray(res.information, dtype=np.float64)
+    deg = res.degeneracy
+    if deg is not None and deg.degenerate.any():
+        D = np.array([1.0, 1.0, 1.0 / max(deg.scale, 1e-6)])
+        Hs = H * D[:, None] * D[None, :]
+        for i in np.flatnonzero(deg.degenerate):
+            v = deg.directions[:, i]
+            Hs = Hs - (v @ Hs @ v) * np.outer(v, v)
+        H = Hs / D[:, None] / D[None, :]
+    A = np.eye(3)
+    A[:2, :2] = se2_matrix(pose)[:2, :2]  # body -> map axes
+    return A.T @ H @ A / sigma**2 + 1e-6 * np.eye(3)
+
+
 class ScanMatchingSlam:
-    """Scan-to-submap ICP SLAM that also maintains an occupancy grid from the corrected poses."""
+    """Scan-to-submap ICP SLAM that also maintains an occupancy grid from the corrected poses; with
+    ``SlamConfig.loop_closure`` a keyframe pose graph (GTSAM) takes the drift back when a place is revisited."""
 
     def __init__(
         self,
@@ -252,6 +401,13 @@ class ScanMatchingSlam:
                 f"SlamConfig.metric must be point_to_point or point_to_line, got {self.config.metric!r}"
             )
         self._voxels: set[tuple[int, int]] = set()
+        #: the keyframe pose graph (None without loop closure), its verified loop edges and the optimisations
+        #: that moved the keyframes
+        self.graph = PoseGraph() if self.config.loop_closure else None
+        self.loop_closures: list[LoopClosure] = []
+        self.corrections = 0
+        self._path: list[float] = []  # path length (m) at each keyframe
+        self._scans: list[_StoredScan] = []
 
     # --- odometry history ------------------------------------------------------------------------------------
     def add_odometry(self, t: float, pose) -> None:
@@ -311,39 +467,50 @@ class ScanMatchingSlam:
         predicted = se2_compose(self.T_map_odom, odom)  # 1. predict from wheel odometry
         pts = self.scan_points_base(angles, ranges, range_max, T_base_lidar)  # 2. scan in the base frame
         pts = _voxel_down(pts, c.voxel)
-        pose, matched, rmse = predicted, False, float("nan")
-        if self._tree is not None and len(pts) >= c.min_points:  # 3. register against the submap
-            res = icp_2d(
-                pts,
-                self._tree,
-                self._target,
-                init=se2_matrix(predicted),
-                max_correspondence=c.max_correspondence,
-                min_correspondence=c.min_correspondence,
-                max_iterations=c.max_iterations,
-                target_normals=self._normals,
-                prior_weight=c.prior_weight,
-            )
-            cand = se2_from_matrix(res.T)
-            corr = se2_compose(se2_inverse(predicted), cand)  # 4. accept only plausible corrections
-            if (
-                res.inlier_fraction >= c.min_inlier_fraction
-                and np.hypot(corr[0], corr[1]) <= c.max_correction_translation
-                and abs(corr[2]) <= c.max_correction_rotation
-            ):
-                pose, matched, rmse = cand, True, res.rmse
-                self.T_map_odom = se2_compose(pose, se2_inverse(odom))
+        pose, matched, rmse, n_deg = self._register(pts, predicted, odom)  # 3-4. register, accept
         is_kf = self._need_keyframe(pose) and len(pts) >= c.min_points
-        if is_kf:  # 5. keyframe
-            pts_map = pts @ se2_matrix(pose)[:2, :2].T + pose[:2]
-            self.keyframes.append(Keyframe(float(t), pose.copy(), pts_map))
-            self._rebuild_target()
+        closed = False
+        if is_kf:  # 5. keyframe (and loop closure: may move the keyframes and the pose)
+            closed = self._add_keyframe(float(t), pose, pts)
+            pose = se2_compose(self.T_map_odom, odom)
         if self.grid is not None:  # 6. map from the corrected pose
-            sensor = se2_compose(pose, se2_from_se3(T_base_lidar))
-            self.grid.integrate_scan(sensor, angles, ranges, range_max, range_min)
-        upd = SlamUpdate(float(t), pose.copy(), odom, matched, rmse, is_kf)
+            lidar = se2_from_se3(T_base_lidar)
+            self.grid.integrate_scan(se2_compose(pose, lidar), angles, ranges, range_max, range_min)
+            if self.graph is not None:
+                self._store_scan(pose, angles, ranges, range_max, range_min, lidar)
+        upd = SlamUpdate(float(t), pose.copy(), odom, matched, rmse, is_kf, n_deg, closed)
         self.history.append(upd)
         return upd
+
+    def _register(self, pts: np.ndarray, predicted: np.ndarray, odom: np.ndarray):
+        """ICP of the scan against the submap from the prediction; (pose, matched, rmse, degenerate directions).
+        An accepted match updates ``T_map_odom``."""
+        c = self.config
+        if self._tree is None or len(pts) < c.min_points:
+            return predicted, False, float("nan"), 0
+        res = icp_2d(
+            pts,
+            self._tree,
+            self._target,
+            init=se2_matrix(predicted),
+            max_correspondence=c.max_correspondence,
+            min_correspondence=c.min_correspondence,
+            max_iterations=c.max_iterations,
+            target_normals=self._normals,
+            prior_weight=c.prior_weight,
+            degeneracy_threshold=c.degeneracy_threshold if c.metric == "point_to_line" else 0.0,
+        )
+        n_deg = res.degeneracy.n_degenerate if res.degeneracy is not None else 0
+        cand = se2_from_matrix(res.T)
+        corr = se2_compose(se2_inverse(predicted), cand)  # accept only plausible corrections
+        if (
+            res.inlier_fraction >= c.min_inlier_fraction
+            and np.hypot(corr[0], corr[1]) <= c.max_correction_translation
+            and abs(corr[2]) <= c.max_correction_rotation
+        ):
+            self.T_map_odom = se2_compose(cand, se2_inverse(odom))
+            return cand, True, res.rmse, n_deg
+        return predicted, False, float("nan"), n_deg
 
     def _need_keyframe(self, pose: np.ndarray) -> bool:
         if not self.keyframes:
@@ -355,20 +522,189 @@ class ScanMatchingSlam:
             or abs(wrap_angle(pose[2] - last[2])) >= self.config.keyframe_angle
         )
 
-    def _rebuild_target(self) -> None:
+    # --- keyframes and the submap ----------------------------------------------------------------------------
+    def _add_keyframe(self, t: float, pose: np.ndarray, pts: np.ndarray) -> bool:
+        """Append a keyframe; with loop closure, add it to the pose graph. True if a closure moved the keyframes
+        (the submap is then rebuilt whole, and the grid)."""
+        if self.keyframes:
+            prev = self.keyframes[-1].pose
+            self._path.append(self._path[-1] + float(np.hypot(pose[0] - prev[0], pose[1] - prev[1])))
+        else:
+            self._path.append(0.0)
+        self.keyframes.append(Keyframe(t, pose.copy(), _transform(pts, pose), pts))
+        if self.graph is not None and self._update_graph(t):
+            return True
+        self._add_to_map(self.keyframes[-1])
+        self._set_target(pose)
+        return False
+
+    def _add_to_map(self, kf: Keyframe) -> None:
+        if self.config.submap_keyframes > 0:
+            return
+        # add the new keyframe's points only where the map has no point yet
+        new = _voxel_down(kf.points_map, self.config.voxel)
+        keys = [tuple(k) for k in np.floor(new / self.config.voxel).astype(np.int64)]
+        fresh = [i for i, k in enumerate(keys) if k not in self._voxels]
+        self._voxels.update(keys[i] for i in fresh)
+        self._map_points = np.concatenate([self._map_points, new[fresh]])
+
+    def _set_target(self, pose: np.ndarray) -> None:
         if self.config.submap_keyframes > 0:
             kfs = self.keyframes[-self.config.submap_keyframes :]
             self._map_points = _voxel_down(np.concatenate([k.points_map for k in kfs]), self.config.voxel)
-        else:  # add the new keyframe's points only where the map has no point yet
-            new = _voxel_down(self.keyframes[-1].points_map, self.config.voxel)
-            keys = [tuple(k) for k in np.floor(new / self.config.voxel).astype(np.int64)]
-            fresh = [i for i, k in enumerate(keys) if k not in self._voxels]
-            self._voxels.update(keys[i] for i in fresh)
-            self._map_points = np.concatenate([self._map_points, new[fresh]])
-        pose = self.keyframes[-1].pose
         near = np.hypot(*(self._map_points - pose[:2]).T) <= self.config.submap_radius
         self._target = self._map_points[near]
         self._tree = cKDTree(self._target)
         self._normals = (
             estimate_normals(self._target, self._tree) if self.config.metric == "point_to_line" else None
         )
+
+    def _rebuild_map(self) -> None:
+        """The submap from all keyframes at their current poses, the earliest observation of each voxel kept."""
+        if self.config.submap_keyframes > 0:
+            return
+        v = self.config.voxel
+        pts = np.concatenate([_voxel_down(k.points_map, v) for k in self.keyframes])
+        keys = np.floor(pts / v).astype(np.int64)
+        _, first = np.unique(keys, axis=0, return_index=True)
+        first = np.sort(first)
+        self._map_points = pts[first]
+        self._voxels = {tuple(k) for k in keys[first]}
+
+    # --- loop closure ----------------------------------------------------------------------------------------
+    def _update_graph(self, t: float) -> bool:
+        k = self.graph.add_node()
+        if k == 0:
+            return False
+        self._sequential_edge(k)
+        loop = self._loop_edge(t, k)
+        return loop and self._optimise()
+
+    def _keyframe_submap(self, indices) -> tuple[np.ndarray, cKDTree, np.ndarray]:
+        pts = _voxel_down(np.concatenate([self.keyframes[i].points_map for i in indices]), self.config.voxel)
+        tree = cKDTree(pts)
+        return pts, tree, estimate_normals(pts, tree)
+
+    def _match_keyframe(self, k: int, indices, max_correspondence: float) -> IcpResult | None:
+        """Point-to-line ICP of keyframe ``k``'s scan against the keyframes ``indices`` from its current pose."""
+        c = self.config
+        pts, tree, normals = self._keyframe_submap(indices)
+        if len(pts) < c.min_points:
+            return None
+        return icp_2d(
+            self.keyframes[k].points_base,
+            tree,
+            pts,
+            init=se2_matrix(self.keyframes[k].pose),
+            max_correspondence=max_correspondence,
+            min_correspondence=c.min_correspondence,
+            max_iterations=c.max_iterations,
+            target_normals=normals,
+            prior_weight=c.prior_weight if c.degeneracy_threshold <= 0 else 0.0,
+            degeneracy_threshold=c.degeneracy_threshold,
+        )
+
+    def _sequential_edge(self, k: int) -> None:
+        """Edge k-1 -> k: keyframe k matched against the keyframes just before it (not the whole map, so that
+        a snap onto the map as first seen shows as a disagreement with the loop edge), plus the odometry."""
+        c = self.config
+        prev = self.keyframes[k - 1].pose
+        res = self._match_keyframe(k, range(max(0, k - c.loop_local_keyframes), k), c.max_correspondence)
+        pose_k = self.keyframes[k].pose
+        d = float(np.hypot(*(pose_k[:2] - prev[:2])))
+        s_t, s_r = (
+            c.odom_sigma_floor + c.odom_sigma_per_m * d,
+            c.odom_sigma_floor + c.odom_yaw_sigma_per_m * d,
+        )
+        info = np.diag([s_t**-2, s_t**-2, s_r**-2])
+        if res is not None and res.information is not None and res.inlier_fraction >= c.min_inlier_fraction:
+            matched = se2_from_matrix(res.T)
+            corr = se2_compose(se2_inverse(pose_k), matched)
+            if np.hypot(corr[0], corr[1]) <= c.max_correction_translation:
+                pose_k = matched
+                info = info + match_information(res, matched, c.loop_match_sigma)
+        self.graph.add_edge(k - 1, k, se2_compose(se2_inverse(prev), pose_k), info)
+
+    def _loop_candidates(self, k: int) -> np.ndarray:
+        """Earlier keyframes near keyframe k's pose but at least ``loop_min_path`` behind it, nearest first."""
+        c = self.config
+        path = np.asarray(self._path)
+        far = np.flatnonzero(path[k] - path[:k] >= c.loop_min_path)
+        if len(far) == 0:
+            return far
+        poses = np.array([self.keyframes[i].pose[:2] for i in far])
+        d = np.hypot(*(poses - self.keyframes[k].pose[:2]).T)
+        near = d <= c.loop_search_radius
+        return far[near][np.argsort(d[near])]
+
+    def _loop_edge(self, t: float, k: int) -> bool:
+        """Verify the nearest candidate by a scan match against its neighbourhood; add the loop edge if it fits."""
+        c = self.config
+        cand = self._loop_candidates(k)
+        if len(cand) == 0:
+            return False
+        i = int(cand[0])
+        n = c.loop_local_keyframes
+        res = self._match_keyframe(k, range(max(0, i - n), min(k, i + n + 1)), c.loop_max_correspondence)
+        if res is None or res.information is None:
+            return False
+        matched = se2_from_matrix(res.T)
+        corr = se2_compose(se2_inverse(self.keyframes[k].pose), matched)
+        if not (
+            res.inlier_fraction >= c.loop_min_inlier_fraction
+            and res.rmse <= c.loop_max_rmse
+            and np.hypot(corr[0], corr[1]) <= c.loop_max_correspondence
+            and abs(corr[2]) <= c.max_correction_rotation
+        ):
+            return False
+        rel = se2_compose(se2_inverse(self.keyframes[i].pose), matched)
+        self.graph.add_edge(i, k, rel, match_information(res, matched, c.loop_match_sigma), loop=True)
+        self.loop_closures.append(LoopClosure(t, i, k, rel, res.rmse))
+        return True
+
+    def _optimise(self) -> bool:
+        """Optimise the pose graph; if a keyframe moved by more than ``loop_apply_threshold``, move them all,
+        the pose with the last, and rebuild the submap and the grid. True if they moved."""
+        old = np.array([kf.pose for kf in self.keyframes])
+        new = self.graph.optimise(old)
+        moved = np.maximum(np.hypot(*(new[:, :2] - old[:, :2]).T), np.abs(wrap_angle(new[:, 2] - old[:, 2])))
+        if moved.max() < self.config.loop_apply_threshold:
+            return False
+        corr = se2_compose(new[-1], se2_inverse(old[-1]))  # moves the latest keyframe (and the robot)
+        self.T_map_odom = se2_compose(corr, self.T_map_odom)
+        self.keyframes = [
+            kf._replace(pose=p.copy(), points_map=_transform(kf.points_base, p))
+            for kf, p in zip(self.keyframes, new, strict=True)
+        ]
+        self.corrections += 1
+        self._rebuild_map()
+        self._set_target(new[-1])
+        self.rebuild_grid()
+        return True
+
+    # --- the grid from the corrected poses -------------------------------------------------------------------
+    def _store_scan(self, pose, angles, ranges, range_max, range_min, lidar) -> None:
+        k = len(self.keyframes) - 1
+        rel = pose if k < 0 else se2_compose(se2_inverse(self.keyframes[k].pose), pose)
+        a = np.asarray(angles, dtype=np.float32)
+        if self._scans and np.array_equal(self._scans[-1].angles, a):
+            a = self._scans[-1].angles  # the same beam angles: one array for all scans
+        r = np.asarray(ranges, dtype=np.float32)
+        self._scans.append(_StoredScan(k, rel, a, r, float(range_max), float(range_min), lidar))
+
+    def scan_pose(self, scan: _StoredScan) -> np.ndarray:
+        """Map-frame pose of the base at a stored scan, from its keyframe's current pose."""
+        if scan.keyframe < 0:
+            return scan.relative
+        return se2_compose(self.keyframes[scan.keyframe].pose, scan.relative)
+
+    def rebuild_grid(self) -> None:
+        """Clear the grid and integrate every stored scan again at the pose its keyframe has now."""
+        if self.grid is None or not self._scans:
+            return
+        self.grid.clear()
+        for s in self._scans:
+            sensor = se2_compose(self.scan_pose(s), s.lidar)
+            self.grid.integrate_scan(
+                sensor, s.angles.astype(np.float64), s.ranges.astype(np.float64), s.range_max, s.range_min
+            )
