@@ -164,8 +164,18 @@ class InitConfig:
     # model points of a feature: "events", the pixels that fired in the window (thin, where the edge is), or
     # "edges", Canny edges of the built image as for intensity frames (two contours around each line of events)
     model: Literal["events", "edges"] = "events"
+    # corners: "shi_tomasi", Shi-Tomasi corners of the built image as they come (§3.2); "lines", each refined to the
+    # crossing of two straight arms fitted to the events around it (position against event time), and dropped
+    # without two arms (tracker.event_frames.refine_corner_lines; measured better on the synthetic sequences)
+    corners: Literal["shi_tomasi", "lines"] = "lines"
+    # "lines": where between the arms' mean event time (0) and the frame time (1) the two lines are crossed
+    corner_extrapolation: float = 0.5
 
     def __post_init__(self) -> None:
+        if self.corners not in ("shi_tomasi", "lines"):
+            raise ConfigError(f"init.corners must be 'shi_tomasi' or 'lines', got {quote(self.corners)}")
+        if not 0 <= self.corner_extrapolation <= 1:
+            raise ConfigError(f"init.corner_extrapolation must be in [0, 1], got {self.corner_extrapolation}")
         if self.source not in ("aps", "events"):
             raise ConfigError(f"init.source must be 'aps' or 'events', got {quote(self.source)}")
         if self.representation not in ("accumulate", "time_surface"):

@@ -9,9 +9,15 @@ the events *before* its time (so the tracker never looks ahead):
 - ``time_surface``: ``exp(-(t - t_last) / init.tau)`` of each pixel's latest event (1 where an event just fired).
 
 Optionally blurred by a Gaussian of ``init.blur_sigma`` px. Corners are Shi-Tomasi corners of the built image, as on
-intensity frames (§3.2); the model points of each patch are, with ``init.model: events`` (default), the pixels that
-fired in the window: an edge shows in the events as a thin line, and Canny on it (``init.model: edges``) gives two
-contours, one each side. Frames are built lazily, when the tracker loads one.
+intensity frames (§3.2). On a line image of events these sit off the true corner (0.8 px on synthetic shapes_6dof,
+against 0.2 px on intensity frames): Shi-Tomasi answers inside the angle the two lines make, and the lines lag the
+motion by half the window. With ``init.corners: lines`` (default) each corner is refined instead
+(:func:`refine_corner_lines`): two straight arms are fitted to the fired pixels around it, each as a line moving along
+its normal (position against the pixels' mean event time), and the corner is where the two lines cross,
+``init.corner_extrapolation`` of the way from the events' mean time to the frame time; a corner without two such arms
+(a curve, a line end, noise) is dropped. The model points of each patch are, with ``init.model: events`` (default), the
+pixels that fired in the window: an edge shows in the events as a thin line, and Canny on it (``init.model: edges``)
+gives two contours, one each side. Frames are built lazily, when the tracker loads one.
 """
 
 from __future__ import annotations
@@ -62,6 +68,131 @@ def _finish(img: np.ndarray, blur_sigma: float) -> np.ndarray:
     return np.round(img * 255).astype(np.uint8)
 
 
+LINE_RADIUS = 8.0  # px: events this far from a corner are fitted as its two arms
+LINE_INNER = 2.0  # px: nearer than this the arms cannot be told apart; left out
+LINE_TOLERANCE = 1.2  # px from an arm's line at which a pixel still belongs to it
+LINE_MIN_PIXELS = 5  # fired pixels an arm needs
+LINE_MIN_ANGLE = 25.0  # degrees between the arms (below: one direction only, no corner)
+LINE_MAX_SHIFT = 2.0  # px a refined corner may lie from its Shi-Tomasi corner
+LINE_ITERATIONS = 3
+
+
+def pixel_events(
+    events: np.ndarray, sensor_size: tuple[int, int]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The pixels that fired: (N x 2 float x y, N event counts, N mean event times)."""
+    w, h = sensor_size
+    idx = events["y"].astype(np.int64) * w + events["x"]
+    cnt = np.bincount(idx, minlength=w * h)
+    tsum = np.bincount(idx, events["t"], minlength=w * h)
+    nz = np.flatnonzero(cnt)
+    pts = np.column_stack([nz % w, nz // w]).astype(np.float64)
+    return pts, cnt[nz].astype(np.float64), tsum[nz] / cnt[nz]
+
+
+def _arm_directions(rel: np.ndarray, weight: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """The two strongest directions (unit vectors) of the pixels around a corner, from a weighted histogram of their
+    angles (10 degree bins, smoothed), at least LINE_MIN_ANGLE apart; None when the second is weak (< 0.3 of the
+    first) or missing."""
+    nb = 36
+    theta = np.arctan2(rel[:, 1], rel[:, 0]) % (2 * np.pi)
+    hist = np.bincount(np.minimum((theta / (2 * np.pi) * nb).astype(np.int64), nb - 1), weight, minlength=nb)
+    hist = hist + 0.5 * np.roll(hist, 1) + 0.5 * np.roll(hist, -1)
+    order = np.argsort(-hist, kind="stable")
+    first = order[0]
+    for b in order[1:]:
+        sep = abs((b - first + nb / 2) % nb - nb / 2) * 360.0 / nb
+        if sep >= max(LINE_MIN_ANGLE, 30.0):
+            if hist[b] < 0.3 * hist[first]:
+                return None
+            a1, a2 = (first + 0.5) * 2 * np.pi / nb, (b + 0.5) * 2 * np.pi / nb
+            return np.array([np.cos(a1), np.sin(a1)]), np.array([np.cos(a2), np.sin(a2)])
+    return None
+
+
+def refine_corner_lines(
+    corner: np.ndarray,
+    pts: np.ndarray,
+    counts: np.ndarray,
+    times: np.ndarray,
+    t_frame: float,
+    extrapolation: float = 0.5,
+) -> np.ndarray | None:
+    """A corner of an event image refined to the crossing of two straight arms, or None where it has not two.
+
+    ``pts`` / ``counts`` / ``times``: the fired pixels near ``corner`` (:func:`pixel_events`). Each arm is the pixels
+    within LINE_TOLERANCE px of a ray from the current corner estimate, LINE_INNER..LINE_RADIUS px out; its line
+    (normal ``n``) is fitted to them weighted by their counts, and its offset along ``n`` is fitted against their mean
+    event times, ``n . p = d + s (t - t_frame)``, so that the line can be placed at any time. The corner is where the
+    two lines cross at ``extrapolation`` of the way from the arm's mean event time to ``t_frame`` (0: the lines through
+    the events, as they lie on the image; 1: extrapolated to the frame time). Refined LINE_ITERATIONS times from the
+    Shi-Tomasi corner; None if an arm has fewer than LINE_MIN_PIXELS pixels, the arms are closer than LINE_MIN_ANGLE
+    degrees, or the corner moves more than LINE_MAX_SHIFT px."""
+    c0 = np.asarray(corner, dtype=np.float64)
+    rel = pts - c0
+    dist = np.hypot(rel[:, 0], rel[:, 1])
+    ring = (dist > LINE_INNER) & (dist <= LINE_RADIUS)
+    if ring.sum() < 2 * LINE_MIN_PIXELS:  # too few events to tell: the corner as Shi-Tomasi found it
+        return c0.copy()
+    dirs = _arm_directions(rel[ring], counts[ring])
+    if dirs is None:
+        return None
+    dirs = list(dirs)
+    v = c0
+    cos_min = np.cos(np.deg2rad(LINE_MIN_ANGLE))
+    for it in range(LINE_ITERATIONS):
+        rel = pts - v
+        normals, offsets = [], []
+        for k, d in enumerate(dirs):
+            along = rel @ d
+            perp = np.abs(rel[:, 0] * d[1] - rel[:, 1] * d[0])
+            sel = (along > 0.5 * LINE_INNER) & (along <= LINE_RADIUS) & (perp <= LINE_TOLERANCE)
+            if sel.sum() < LINE_MIN_PIXELS:  # first pass: an arm too sparse to tell, the corner as it was found
+                return c0.copy() if it == 0 else None
+            p, w, t = pts[sel], counts[sel], times[sel]
+            mean = (p * w[:, None]).sum(0) / w.sum()
+            q = p - mean
+            _, vecs = np.linalg.eigh((q * w[:, None]).T @ q)
+            n, d_new = vecs[:, 0], vecs[:, 1]
+            dirs[k] = d_new if d_new @ d >= 0 else -d_new
+            off = float(n @ mean)
+            tau = t - t_frame
+            tau_mean = float((tau * w).sum() / w.sum())
+            var = float((w * (tau - tau_mean) ** 2).sum())
+            if extrapolation > 0 and var > 0:
+                speed = float((w * (tau - tau_mean) * (p @ n - off)).sum()) / var  # px/s along n
+                off -= (
+                    extrapolation * speed * tau_mean
+                )  # the line moved on from its mean time to the frame time
+            normals.append(n)
+            offsets.append(off)
+        if abs(dirs[0] @ dirs[1]) > cos_min:
+            return None
+        v = np.linalg.solve(np.array(normals), np.array(offsets))
+        if np.hypot(*(v - c0)) > LINE_MAX_SHIFT:
+            return None
+    return v
+
+
+def refine_corners(
+    corners: np.ndarray,
+    events: np.ndarray,
+    sensor_size: tuple[int, int],
+    t_frame: float,
+    extrapolation: float,
+) -> np.ndarray:
+    """:func:`refine_corner_lines` for each corner (K x 2): the refined corners, the others dropped."""
+    pts, counts, times = pixel_events(events, sensor_size)
+    out = []
+    r = LINE_RADIUS + LINE_MAX_SHIFT + 1
+    for c in np.asarray(corners, dtype=np.float64).reshape(-1, 2):
+        near = (np.abs(pts[:, 0] - c[0]) <= r) & (np.abs(pts[:, 1] - c[1]) <= r)
+        v = refine_corner_lines(c, pts[near], counts[near], times[near], t_frame, extrapolation)
+        if v is not None:
+            out.append(v)
+    return np.array(out, dtype=np.float64).reshape(-1, 2)
+
+
 @dataclass
 class EventBuiltFrame:
     """A candidate initialisation frame at time ``t``, built from the events before it when loaded."""
@@ -83,12 +214,25 @@ class EventBuiltFrame:
         return time_slice(ev, self.t - self.cfg.window, self.t)
 
     def detect(self, image: np.ndarray, cfg: DetectionConfig, border_margin: int = 0) -> Detection:
-        """Features on this frame: Shi-Tomasi corners of the built image (§3.2) with, for ``init.model: events``,
-        the pixels that fired in the window as each patch's model points (else Canny edges, as for APS frames)."""
+        """Features on this frame: Shi-Tomasi corners of the built image (§3.2), refined on two fitted arms with
+        ``init.corners: lines``, with, for ``init.model: events``, the pixels that fired in the window as each patch's
+        model points (else Canny edges, as for APS frames)."""
         if self.cfg.model == "edges":
-            return detect_features(image, cfg, border_margin)
+            det = detect_features(image, cfg, border_margin)
+            if self.cfg.corners != "lines":
+                return det
+            corners = self._refine(det.all_corners)
+            keep, models = [], []
+            for i, c in enumerate(corners):
+                m = patch_points(det.edges, c, cfg.half)
+                if len(m) >= cfg.min_model_points:
+                    keep.append(i)
+                    models.append(m)
+            return Detection(corners[keep].reshape(-1, 2), models, det.edges, det.all_corners, det.gray)
         gray = to_gray(image)
         corners = detect_corners(gray, cfg, cfg.half + 1 + border_margin)
+        if self.cfg.corners == "lines":
+            corners = self._refine(corners)
         fired = (event_count_image(self.window(), self.sensor_size) > 0).astype(np.uint8)
         keep, models = [], []
         for i, c in enumerate(corners):
@@ -97,6 +241,9 @@ class EventBuiltFrame:
                 keep.append(i)
                 models.append(m)
         return Detection(corners[keep].reshape(-1, 2), models, fired, corners, gray)
+
+    def _refine(self, corners: np.ndarray) -> np.ndarray:
+        return refine_corners(corners, self.window(), self.sensor_size, self.t, self.cfg.corner_extrapolation)
 
     def load(self) -> np.ndarray:
         ev = self.window()
@@ -123,4 +270,13 @@ def event_frames(events: np.ndarray, sensor_size: tuple[int, int], cfg: InitConf
     return [EventBuiltFrame(float(t), events, sensor_size, cfg) for t in times]
 
 
-__all__ = ["EventBuiltFrame", "accumulate_image", "event_count_image", "event_frames", "time_surface_image"]
+__all__ = [
+    "EventBuiltFrame",
+    "accumulate_image",
+    "event_count_image",
+    "event_frames",
+    "pixel_events",
+    "refine_corner_lines",
+    "refine_corners",
+    "time_surface_image",
+]

@@ -7,11 +7,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from synthetic import RECTS
 
 from tracker.cli import main
 from tracker.config import ConfigError, InitConfig, build_config, preset
 from tracker.errors import TrackerError
-from tracker.event_frames import accumulate_image, event_frames, time_surface_image
+from tracker.event_frames import (
+    EventBuiltFrame,
+    accumulate_image,
+    event_frames,
+    pixel_events,
+    refine_corner_lines,
+    time_surface_image,
+)
 from tracker.events import make_events
 from tracker.formats import Recording, write_recording
 from tracker.io import Dataset, load_events
@@ -51,8 +59,65 @@ def test_init_config_is_checked():
         InitConfig(source="frames")
     with pytest.raises(ConfigError, match="init.window"):
         InitConfig(window=1e-9)
+    with pytest.raises(ConfigError, match="init.corners"):
+        InitConfig(corners="harris")
+    with pytest.raises(ConfigError, match="init.corner_extrapolation"):
+        InitConfig(corner_extrapolation=1.5)
     assert build_config(None, None, {"init.source": "events"}).init.source == "events"
+    assert InitConfig().corners == "lines" and InitConfig().corner_extrapolation == 0.5
     assert preset("default").init.source == "aps"  # unchanged default: the paper's APS initialisation
+
+
+def _moving_corner(v=(60.0, 80.0), v0=(30.3, 20.6), duration=0.02, angle=70.0, rot=20.0):
+    """Events of two straight arms from a vertex moving at ``v`` px/s: every 0.25 px of each arm fires its pixel on
+    a fine time grid. Returns the events and the vertex as a function of time."""
+    arms = [np.array([np.cos(a), np.sin(a)]) for a in np.deg2rad([rot, rot + angle])]
+    xs, ys, ts = [], [], []
+    for t in np.linspace(0.0, duration, 401):
+        for d in arms:
+            p = np.asarray(v0) + np.asarray(v) * t + np.arange(0.0, 12.0, 0.25)[:, None] * d
+            xs += list(np.round(p[:, 0]).astype(int))
+            ys += list(np.round(p[:, 1]).astype(int))
+            ts += [t] * len(p)
+    return make_events(xs, ys, ts, np.ones(len(ts)), sort=True), lambda t: np.asarray(v0) + np.asarray(v) * t
+
+
+def test_a_corner_of_events_is_refined_to_where_its_two_arms_cross():
+    ev, vertex = _moving_corner()
+    pts, counts, times = pixel_events(ev, (64, 48))
+    assert counts.sum() == ev.size and np.all((times >= 0) & (times <= 0.02))
+    start = vertex(0.01) + [0.8, -0.6]  # a Shi-Tomasi corner off the vertex
+    # the lines through the events cross where the vertex was at the events' mean time
+    flat = refine_corner_lines(start, pts, counts, times, 0.02, extrapolation=0.0)
+    assert np.hypot(*(flat - vertex(0.01))) < 0.15
+    # moved on along their normals (half the fitted speed, which the window's ends inflate), at the frame time
+    moved = refine_corner_lines(start, pts, counts, times, 0.02, extrapolation=0.5)
+    assert np.hypot(*(moved - vertex(0.02))) < 0.15
+
+
+def test_only_corners_with_two_arms_are_kept_and_sparse_ones_are_left_as_found():
+    line = make_events(np.arange(10, 40), np.full(30, 20), np.linspace(0, 0.01, 30), np.ones(30))
+    assert refine_corner_lines(np.array([25.0, 20.0]), *pixel_events(line, (64, 48)), 0.01) is None
+    few = make_events([10, 11, 12], [10, 10, 11], [0.0, 0.001, 0.002], [1, 1, 1])
+    c = np.array([11.2, 10.3])
+    np.testing.assert_array_equal(refine_corner_lines(c, *pixel_events(few, (64, 48)), 0.01), c)
+
+
+def test_line_corners_sit_nearer_the_true_corners_than_shi_tomasi(rects_40_20):
+    ev, _, shift = rects_40_20
+    t = 0.2
+    true = np.array(
+        [[x + shift(t)[0], y + shift(t)[1]] for x0, y0, x1, y1 in RECTS for x in (x0, x1) for y in (y0, y1)]
+    )
+    det = preset("default").detection
+    err = {}
+    for mode in ("shi_tomasi", "lines"):
+        frame = EventBuiltFrame(t, ev, (240, 180), InitConfig(source="events", corners=mode))
+        corners = frame.detect(frame.load(), det).corners
+        d = np.hypot(*(corners[:, None, :] - true[None]).transpose(2, 0, 1)).min(axis=1)
+        assert len(corners) >= 8 and np.all(d < 3)
+        err[mode] = d.mean()
+    assert err["lines"] < 0.35 and err["lines"] < err["shi_tomasi"] - 0.05
 
 
 def _frameless(rects):
