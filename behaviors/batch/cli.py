@@ -4,7 +4,7 @@
   eventbot-batch missions --worlds default,random --seeds 0:4 --set tree.standoff=0.3,0.4 --out out/standoff
   eventbot-batch track --synthetic shapes_6dof --duration 2 --seeds 0:4 --presets default,paper --out out/trk
 
-Each run is one Ray task in a fresh worker process, with a time limit (--timeout; a run past it is killed and
+Each run is one Ray task, in a process of its own forked from a warm one, with a time limit (--timeout; a run past it is killed and
 recorded with reason "timeout"). Rows go to OUT/results.{jsonl,parquet,csv} as runs end; running the same command
 again skips the runs done. OUT/configs/RUN_ID.json replays any run (eventbot-mission --config FILE). The summary
 per group is printed and written to OUT/summary.json, the figures to OUT/figures/. Exit status: 0 when every run

@@ -1,14 +1,15 @@
-"""The runs of a batch as Ray tasks: a fresh worker process per run, a time limit per run, every outcome recorded.
+"""The runs of a batch as Ray tasks: a process of its own per run, a time limit per run, every outcome recorded.
 
 Ray runs on this machine by default (``ray.init(num_cpus=N)``, listening on 127.0.0.1 alone, no dashboard, no
 usage statistics) or joins a cluster (``address="auto"`` on a cluster's node, ``"ray://HOST:10001"`` through Ray Client).
-Each run is one task of a remote function with ``max_calls=1`` (its worker exits after it: py_trees' blackboard,
-pybullet's connection and numba's caches never carry over from one run to the next) and ``max_retries=0`` (a run
-whose worker dies is recorded, not silently run again). At most as many runs are in flight as the cluster has CPU
-slots, so a run starts when it is submitted and its time limit counts from then (its worker's start-up included): a
-run still going at its limit is cancelled with ``force=True`` (its worker is killed) and recorded with reason
-``timeout``. A run that raises is recorded with ``error: <type>: <message>``, a worker that dies (killed, out of
-memory, a crash in native code) with ``worker died: ...``; the batch goes on.
+Each run is one task of a remote function with ``max_retries=0`` (a run whose worker dies is recorded, not silently
+run again). Ray's workers live on from task to task, and each task runs its run in a child process forked from the
+worker's warm fork server (:mod:`behaviors.batch.isolation`): py_trees' blackboard, pybullet's connection and numba's
+caches never carry over from one run to the next, and no run pays a worker's start-up. At most as many runs are in
+flight as the cluster has CPU slots, so a run starts when it is submitted and its time limit counts from then: a
+run still going at its limit is cancelled with ``force=True`` (its worker is killed, and the run's process with it)
+and recorded with reason ``timeout``. A run that raises is recorded with ``error: <type>: <message>``, a run whose
+process or worker dies (killed, out of memory, a crash in native code) with ``worker died: ...``; the batch goes on.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from collections.abc import Callable, Iterable, Iterator
 from typing import Any, NamedTuple
 
 from behaviors.batch.errors import BatchError
+from behaviors.batch.isolation import RunFailed, RunProcessDied
 
 
 class Outcome(NamedTuple):
@@ -90,10 +92,11 @@ def cpu_slots(cpus_per_run: float = 1.0) -> int:
 
 
 def remote(fn: Callable, cpus_per_run: float = 1.0):
-    """``fn`` as a Ray remote function: one run per worker process, no retries."""
+    """``fn`` as a Ray remote function: no retries; its workers live on (the runs are isolated by
+    :mod:`behaviors.batch.isolation`)."""
     import ray
 
-    return ray.remote(num_cpus=cpus_per_run, max_calls=1, max_retries=0)(fn)
+    return ray.remote(num_cpus=cpus_per_run, max_retries=0)(fn)
 
 
 def _outcome_of(ref, t0: float) -> Outcome:
@@ -106,7 +109,10 @@ def _outcome_of(ref, t0: float) -> Outcome:
     except rx.RayTaskError as exc:  # the task raised: its own exception is the cause
         cause = getattr(exc, "cause", None) or exc
         text = " ".join(str(cause).split())[:300]
-        return Outcome("error", None, f"error: {type(cause).__name__}: {text}", elapsed)
+        if isinstance(cause, RunProcessDied):
+            return Outcome("crashed", None, f"worker died: {text}", elapsed)
+        name = cause.type_name if isinstance(cause, RunFailed) else type(cause).__name__
+        return Outcome("error", None, f"error: {name}: {text}", elapsed)
     except rx.RayError as exc:  # the worker died (killed, out of memory, a native crash), or its node
         return Outcome("crashed", None, f"worker died: {type(exc).__name__}", elapsed)
 

@@ -7,8 +7,11 @@ with ``eventbot-mission --config`` (or ``eventbot-track DATASET --config``). Unl
 then pruned to its summary and config (missions: ``summary.json``, ``config.json``, ``tree_final.txt``; tracking
 also ``metrics.json``): maps, tick logs, overlays and tracks are what makes thousands of runs large.
 
+Missions and tracking runs run in a child process forked from the worker's warm fork server
+(:func:`behaviors.batch.isolation.call_isolated`): their own process state, without a worker's start-up each.
+
 ``hook`` is for the tests of the batch alone: ``"raise"`` raises, ``"hang"`` sleeps far past any time limit,
-``"kill"`` kills the worker process (SIGKILL), each before the run starts.
+``"kill"`` kills the run's process (SIGKILL), each before the run starts.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from behaviors.batch.errors import BatchError
+from behaviors.batch.isolation import call_isolated
 
 KEEP = {".eventbot-run.json", "summary.json", "config.json", "tree_final.txt", "metrics.json"}
 
@@ -65,8 +69,12 @@ def _worker() -> str:
 def mission_task(
     config: dict[str, Any], out: str, keep_outputs: bool = False, hook: str | None = None
 ) -> dict:
-    """Run the mission of ``config`` (a resolved :class:`MissionConfig` as plain values) into ``out``; returns
-    ``{"summary", "config", "worker"}`` (the config as the run folder holds it)."""
+    """Run the mission of ``config`` (a resolved :class:`MissionConfig` as plain values) into ``out``, in a process
+    of its own; returns ``{"summary", "config", "worker"}`` (the config as the run folder holds it)."""
+    return call_isolated(_mission, config, out, keep_outputs, hook)
+
+
+def _mission(config: dict[str, Any], out: str, keep_outputs: bool, hook: str | None) -> dict:
     _apply_hook(hook)
     from behaviors.config import load_mission_config
     from behaviors.mission import run_mission
@@ -107,8 +115,13 @@ def sequence_task(preset: str, duration: float, seed: int, out: str) -> dict:
 def track_task(
     dataset: str, config: dict[str, Any], out: str, keep_outputs: bool = False, hook: str | None = None
 ) -> dict:
-    """Track ``dataset`` with ``config`` (``{"preset": name, **TrackerConfig}``) into ``out`` and score the tracks
-    against the dataset's ``gt_tracks.txt`` when it has one; returns ``{"summary", "metrics", "config", "worker"}``."""
+    """Track ``dataset`` with ``config`` (``{"preset": name, **TrackerConfig}``) into ``out``, in a process of its
+    own, and score the tracks against the dataset's ``gt_tracks.txt`` when it has one; returns
+    ``{"summary", "metrics", "config", "worker"}``."""
+    return call_isolated(_track, dataset, config, out, keep_outputs, hook)
+
+
+def _track(dataset: str, config: dict[str, Any], out: str, keep_outputs: bool, hook: str | None) -> dict:
     _apply_hook(hook)
     from tracker.config import build_config
     from tracker.run import run_tracking

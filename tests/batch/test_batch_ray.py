@@ -36,7 +36,7 @@ def test_ray_runs_equal_in_process_runs_and_resume_skips_them(local_ray, tmp_pat
     assert (res.ran, res.skipped) == (2, 0)
     rows = {r["seed"]: r for r in res.rows}
     assert [rows[s]["status"] for s in (0, 1)] == ["ok"] * 2
-    assert len({rows[s]["worker"] for s in (0, 1)}) == 2  # a fresh worker process per run
+    assert len({rows[s]["worker"] for s in (0, 1)}) == 2  # a process of its own per run
     for s in (0, 1):
         folder = tmp_path / "B" / "runs" / rows[s]["run_id"]
         assert sorted(p.name for p in folder.iterdir()) == [
