@@ -57,11 +57,13 @@ def call_isolated(fn: Callable[..., Any], *args: Any) -> Any:
     Raises :class:`RunProcessDied` when the child ends without either."""
     ctx = _context()
     recv, send = ctx.Pipe(duplex=False)
-    child = ctx.Process(target=_child, args=(send, os.getpid(), fn, args), name=getattr(fn, "__name__", "run"))
+    name = getattr(fn, "__name__", "run")
+    child = ctx.Process(target=_child, args=(send, os.getpid(), fn, args), name=name)
     child.start()
     send.close()
     try:
-        kind, value = recv.recv()  # before join: a large value would otherwise fill the pipe and block the child
+        # received before the join: a large value would otherwise fill the pipe and block the child
+        kind, value = recv.recv()
     except EOFError:
         child.join()
         raise RunProcessDied(f"the run's process {describe_exit(child.exitcode)}") from None
