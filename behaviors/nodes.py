@@ -41,6 +41,7 @@ BB_DEFAULTS = {
     "coverage": None,  # behaviors.frontiers.CameraCoverage: surfaces the camera has seen
     "goal_view": None,  # (x, y, yaw) current inspection viewpoint
     "last_image_stamp": -1.0,  # capture time of the latest image processed
+    "sensor_age": None,  # {"lidar", "odometry", "camera"}: s of robot clock since each sensor's latest reading
 }
 
 
@@ -75,16 +76,32 @@ class _Node(py_trees.behaviour.Behaviour):
 
 # --- sensors -> blackboard --------------------------------------------------------------------------------------
 class SensorsToBlackboard(_Node):
-    """Polls the robot, feeds odometry and scans to SLAM (which updates the map), writes pose, scan, images."""
+    """Polls the robot, feeds odometry and scans to SLAM (which updates the map), writes pose, scan, images, and
+    how old each sensor's latest reading is (``sensor_age``: since its capture; since the first poll before any),
+    so that a sensor gone quiet is seen as stale instead of its last reading being taken for the present."""
 
-    WRITE = ("t", "pose", "scan_points", "grid", "new_images")
+    WRITE = ("t", "pose", "scan_points", "grid", "new_images", "sensor_age")
 
     def setup(self, **kwargs) -> None:
         super().setup(**kwargs)
         self.slam = kwargs.get("slam", getattr(self, "slam", None))
+        self.last: dict[str, float | None] = {"lidar": None, "odometry": None, "camera": None}
+        self._t0: float | None = None
+
+    def _ages(self, batch, now: float) -> dict[str, float]:
+        self._t0 = now if self._t0 is None else self._t0
+        for name, times in (
+            ("lidar", [r.t for r in batch.scans]),
+            ("odometry", [r.t for r in batch.odometry]),
+            ("camera", [r.stamp for r in batch.images if hasattr(r, "stamp")]),
+        ):
+            if times:
+                self.last[name] = max(max(times), self.last[name] or -np.inf)
+        return {k: now - (v if v is not None else self._t0) for k, v in self.last.items()}
 
     def update(self) -> Status:
         batch = self.robot.poll()
+        self.bb.sensor_age = self._ages(batch, self.now())
         # merge odometry and scans in time order so every scan has odometry up to its time
         events = [(o.t, 0, o) for o in batch.odometry] + [(s.t, 1, s) for s in batch.scans]
         for _, kind, r in sorted(events, key=lambda e: (e[0], e[1])):
@@ -271,10 +288,73 @@ class ComputeStandoffGoal(_Node):
         return Status.SUCCESS
 
 
-class Confirm(_Node):
-    """Stand still at the goal until fresh detections refined the estimate; SUCCESS when still at the goal."""
+@dataclass(frozen=True)
+class StaleConfig:
+    """When a sensor's latest reading is too old to be taken for the present (s of robot clock since capture)."""
 
-    READ = ("goal", "pose", "marker")
+    lidar_after: float = 0.5  # s (5 scan periods): the robot stops until scans come again
+    odometry_after: float = 0.5  # s (25 odometry periods): the robot stops until odometry comes again
+    camera_after: float = 3.0  # s (the real-robot camera: 1.7 Hz, 0.6 s latency): confirming waits for it
+    timeout: float = 10.0  # s: a sensor stale this long ends the mission, its reason naming the sensor
+
+    def __post_init__(self):
+        for name in ("lidar_after", "odometry_after", "camera_after", "timeout"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"tree.stale.{name} must be a positive number of seconds, got {v!r}")
+
+
+def stale_sensors(ages: dict | None, cfg: StaleConfig, which=("lidar", "odometry")) -> dict[str, float]:
+    """The sensors among ``which`` whose latest reading is older than their limit, with its age."""
+    if not ages:
+        return {}
+    limits = {"lidar": cfg.lidar_after, "odometry": cfg.odometry_after, "camera": cfg.camera_after}
+    return {k: float(ages[k]) for k in which if k in ages and ages[k] > limits[k]}
+
+
+class SensorsFresh(_Node):
+    """Guards the task: SUCCESS while lidar and odometry are fresh; RUNNING with the robot stopped while one is
+    stale (the task behind it is stopped and starts afresh when the data comes back); FAILURE, with the reason
+    naming the sensor, once any sensor (the camera too) has been stale for ``timeout``."""
+
+    READ = ("sensor_age",)
+    WRITE = ("failure_reason",)
+
+    def __init__(self, name: str, config: StaleConfig | None = None):
+        super().__init__(name)
+        self.config = config or StaleConfig()
+        self.pauses = 0  # times the task was stopped for stale data
+        self._paused = False
+
+    def update(self) -> Status:
+        ages = self.bb.sensor_age
+        c = self.config
+        over = {k: a for k, a in (ages or {}).items() if a > c.timeout}
+        if over:
+            name, age = max(over.items(), key=lambda kv: kv[1])
+            self.robot.stop()
+            self.bb.failure_reason = f"{name} stale for {age:.1f} s (tree.stale.timeout {c.timeout:g} s)"
+            self.feedback_message = self.bb.failure_reason
+            return Status.FAILURE
+        stale = stale_sensors(ages, c)
+        if stale:
+            self.robot.stop()
+            self.pauses += not self._paused
+            self._paused = True
+            self.feedback_message = "waiting: " + ", ".join(
+                f"{k} stale for {a:.1f} s" for k, a in stale.items()
+            )
+            return Status.RUNNING
+        self._paused = False
+        self.feedback_message = "sensors fresh"
+        return Status.SUCCESS
+
+
+class Confirm(_Node):
+    """Stand still at the goal until fresh detections refined the estimate; SUCCESS when still at the goal.
+    The settle time and the timeout count only while the camera is fresh (a stale camera confirms nothing)."""
+
+    READ = ("goal", "pose", "marker", "sensor_age")
     WRITE = ("arrived",)
 
     def __init__(
@@ -285,14 +365,16 @@ class Confirm(_Node):
         timeout: float = 10.0,
         tolerance: float = 0.08,
         heading_tolerance: float = np.radians(8.0),
+        stale: StaleConfig | None = None,
     ):
         super().__init__(name)
         self.settle, self.fresh, self.timeout = settle, fresh, timeout
         self.tolerance, self.heading_tolerance = tolerance, heading_tolerance
-        self._t0, self._n0 = 0.0, 0
+        self.stale = stale or StaleConfig()
+        self._t0, self._n0, self._t_last = 0.0, 0, 0.0
 
     def initialise(self) -> None:
-        self._t0 = self.now()
+        self._t0 = self._t_last = self.now()
         m = self.bb.marker
         self._n0 = m.n if m is not None else 0
 
@@ -301,6 +383,13 @@ class Confirm(_Node):
         goal, pose, m = self.bb.goal, self.bb.pose, self.bb.marker
         if goal is None or pose is None:
             return Status.FAILURE
+        now, last = self.now(), self._t_last
+        self._t_last = now
+        camera = stale_sensors(self.bb.sensor_age, self.stale, ("camera",))
+        if camera:  # the time without images does not count towards settling or the timeout
+            self._t0 += now - last
+            self.feedback_message = f"waiting: camera stale for {camera['camera']:.1f} s"
+            return Status.RUNNING
         off = np.hypot(pose[0] - goal[0], pose[1] - goal[1])
         if off > self.tolerance or abs(wrap(goal[2] - pose[2])) > self.heading_tolerance:
             self.feedback_message = f"{off:.3f} m off the goal"

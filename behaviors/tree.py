@@ -8,13 +8,16 @@ Mission (Parallel, succeeds with Task)
 │   └── Event_Features    (with the event camera) DAVIS events -> feature tracks on the blackboard
 ├── Detect_ArUco          detection on every new image, in parallel with everything (always RUNNING)
 └── Task_Timeout          sim-clock time budget
-    └── Task (Selector)
-        ├── Approach_Marker (Sequence)
-        │   ├── Marker_Known?
-        │   ├── Standoff_Goal
-        │   ├── Navigate_or_Recover (Selector): Navigate_To_Marker, Recover
-        │   └── Confirm_Arrival
-        └── Explore (Selector): Explore_Frontiers, Inspect_Surfaces, Recover
+    └── Fresh_Sensors_Task (Sequence)
+        ├── Sensors_Fresh?    lidar / odometry stale: stop and wait (the task restarts after); any sensor stale
+        │                     for tree.stale.timeout: FAILURE, the reason naming it ("lidar stale for 10.0 s")
+        └── Task (Selector)
+            ├── Approach_Marker (Sequence)
+            │   ├── Marker_Known?
+            │   ├── Standoff_Goal
+            │   ├── Navigate_or_Recover (Selector): Navigate_To_Marker, Recover
+            │   └── Confirm_Arrival   (counts its time only while the camera is fresh)
+            └── Explore (Selector): Explore_Frontiers, Inspect_Surfaces, Recover
 ```
 Selectors and sequences have no memory: every tick re-checks ``Marker_Known?`` first, so a marker detected
 during exploration pre-empts exploring at the next tick.
@@ -37,8 +40,10 @@ from behaviors.nodes import (
     DetectAruco,
     DetectionConfig,
     MarkerKnown,
+    SensorsFresh,
     SensorsToBlackboard,
     SimTimeout,
+    StaleConfig,
 )
 from behaviors.planning import ControllerConfig, PlannerConfig
 
@@ -54,6 +59,7 @@ class TreeConfig:
     approach_controller: ControllerConfig = field(default_factory=lambda: ControllerConfig(max_v=0.25))
     nav: NavConfig = field(default_factory=NavConfig)
     coverage: CoverageConfig = field(default_factory=CoverageConfig)
+    stale: StaleConfig = field(default_factory=StaleConfig)  # when sensor data is too old to drive on
 
 
 def build_task(cfg: TreeConfig, max_sim_time: float) -> py_trees.behaviour.Behaviour:
@@ -71,7 +77,7 @@ def build_task(cfg: TreeConfig, max_sim_time: float) -> py_trees.behaviour.Behav
                     Recover("Recover_Approach"),
                 ],
             ),
-            Confirm("Confirm_Arrival"),
+            Confirm("Confirm_Arrival", stale=cfg.stale),
         ],
     )
     explore = py_trees.composites.Selector(
@@ -84,7 +90,10 @@ def build_task(cfg: TreeConfig, max_sim_time: float) -> py_trees.behaviour.Behav
         ],
     )
     task = py_trees.composites.Selector("Task", memory=False, children=[approach, explore])
-    return SimTimeout("Task_Timeout", task, max_sim_time)
+    guarded = py_trees.composites.Sequence(
+        "Fresh_Sensors_Task", memory=False, children=[SensorsFresh("Sensors_Fresh?", cfg.stale), task]
+    )
+    return SimTimeout("Task_Timeout", guarded, max_sim_time)
 
 
 class MissionTree(NamedTuple):
