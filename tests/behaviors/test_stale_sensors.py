@@ -48,7 +48,9 @@ class QuietableRobot:
     def advance(self, dt=0.1):
         t0, self.t = self.t, round(self.t + dt, 6)
         if "odometry" not in self.quiet:
-            self.batch.odometry += [Odometry(t, 0.0, 0.0, 0.0) for t in np.arange(t0 + 0.02, self.t + 1e-9, 0.02)]
+            self.batch.odometry += [
+                Odometry(t, 0.0, 0.0, 0.0) for t in np.arange(t0 + 0.02, self.t + 1e-9, 0.02)
+            ]
         if "lidar" not in self.quiet:
             self.batch.scans.append(LidarScan(self.t, self._a, np.full(90, 2.0), 0.12, 8.0))
 
@@ -151,7 +153,9 @@ def test_confirm_does_not_count_time_while_the_camera_is_stale():
 def test_the_faults_section_matches_the_simulator_and_resolves():
     from sim.faults import FaultConfig
 
-    assert [f.name for f in dataclasses.fields(FaultsConfig)][1:] == [f.name for f in dataclasses.fields(FaultConfig)]
+    assert [f.name for f in dataclasses.fields(FaultsConfig)][1:] == [
+        f.name for f in dataclasses.fields(FaultConfig)
+    ]
     cfg = MissionConfig().with_overrides({"faults.profile": "mild", "faults.lidar_drop_rate": 0.2})
     assert cfg.faults.lidar_drop_rate == 0.2 and cfg.faults.camera_drop_rate is None
     with pytest.raises(MissionError, match="faults.profile must be one of none, mild, harsh"):
