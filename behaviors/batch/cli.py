@@ -59,7 +59,10 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
     m = sub.add_parser("missions", help="a grid of eventbot-mission runs")
     m.add_argument("--config", help="base mission config file (YAML/TOML/JSON), under every run's values")
-    m.add_argument("--families", help="world families, comma list: apartment (the random apartments)")
+    m.add_argument(
+        "--families",
+        help="random world families, comma list: apartment (world random), office, maze, hall (random:FAMILY)",
+    )
     m.add_argument("--worlds", help="world.source values, comma list: default, random, world YAML files")
     m.add_argument("--profiles", help="camera.profile values, comma list: sim, real-robot")
     _common(m)

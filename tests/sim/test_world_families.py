@@ -152,3 +152,14 @@ def test_solvability_names_a_target_on_no_marker_and_a_region_cut_off():
     report = check_solvable(dataclasses.replace(s, walls=tuple(walls)), max_cutoff=0.25)
     assert not report.ok
     assert any("not reachable" in p or "cut off" in p or "cannot reach" in p for p in report.problems)
+
+
+def test_the_batch_takes_the_families():
+    from behaviors.batch.plans import world_sources
+
+    assert world_sources("apartment,office,maze,hall", None) == [
+        "random",
+        "random:office",
+        "random:maze",
+        "random:hall",
+    ]
