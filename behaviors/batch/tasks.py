@@ -11,7 +11,7 @@ Missions and tracking runs run in a child process forked from the worker's warm 
 (:func:`behaviors.batch.isolation.call_isolated`): their own process state, without a worker's start-up each.
 
 ``hook`` is for the tests of the batch alone: ``"raise"`` raises, ``"hang"`` sleeps far past any time limit,
-``"kill"`` kills the run's process (SIGKILL), each before the run starts.
+``"kill"`` kills the run's process (SIGKILL), ``"kill-worker"`` the Ray worker itself, each before the run starts.
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ def _apply_hook(hook: str | None) -> None:
         raise InjectedFailure("injected failure (test hook)")
     if hook == "hang":
         time.sleep(3600.0)
-    elif hook == "kill":
+    elif hook in ("kill", "kill-worker"):  # "kill-worker" is applied in the worker, before the run's process
         os.kill(os.getpid(), signal.SIGKILL)
     else:
         raise BatchError(f"unknown test hook {hook!r}")
@@ -71,6 +71,8 @@ def mission_task(
 ) -> dict:
     """Run the mission of ``config`` (a resolved :class:`MissionConfig` as plain values) into ``out``, in a process
     of its own; returns ``{"summary", "config", "worker"}`` (the config as the run folder holds it)."""
+    if hook == "kill-worker":
+        _apply_hook(hook)
     return call_isolated(_mission, config, out, keep_outputs, hook)
 
 

@@ -66,11 +66,12 @@ def test_ray_runs_equal_in_process_runs_and_resume_skips_them(local_ray, tmp_pat
 def test_a_run_that_raises_or_loses_its_worker_is_recorded_and_the_batch_goes_on(local_ray, tmp_path):
     bad_world = tmp_path / "broken.yaml"
     bad_world.write_text("walls: [[0, 0\n")
-    runs = plans.mission_runs(seeds="0:3", sets=SHORT)
+    runs = plans.mission_runs(seeds="0:4", sets=SHORT)
     broken = plans.mission_runs(worlds=str(bad_world), sets=SHORT)[0]
     batch = [
         dataclasses.replace(runs[0], hook="raise"),
         dataclasses.replace(runs[1], hook="kill"),
+        dataclasses.replace(runs[3], hook="kill-worker"),
         broken,
         runs[2],
     ]
@@ -79,7 +80,9 @@ def test_a_run_that_raises_or_loses_its_worker_is_recorded_and_the_batch_goes_on
     assert rows[runs[0].run_id]["status"] == "error"
     assert rows[runs[0].run_id]["reason"].startswith("error: InjectedFailure: injected failure")
     assert rows[runs[1].run_id]["status"] == "crashed"
-    assert rows[runs[1].run_id]["reason"].startswith("worker died")
+    assert rows[runs[1].run_id]["reason"] == "worker died: the run's process was killed by SIGKILL"
+    assert rows[runs[3].run_id]["status"] == "crashed"
+    assert rows[runs[3].run_id]["reason"].startswith("worker died: ")  # Ray's error: the worker itself died
     assert rows[broken.run_id]["status"] == "error" and "broken.yaml" in rows[broken.run_id]["reason"]
     assert rows[runs[2].run_id]["status"] == "ok"
     # the failed runs count as done for a re-run of the command (retry_failed runs them again)
