@@ -16,6 +16,10 @@ def _check_aruco(a: argparse.Namespace) -> None:
 
     if a.dictionary is not None or a.marker_size is not None:
         ArucoConfig(dictionary=a.dictionary or ArucoConfig.dictionary, marker_size=a.marker_size)
+    if a.target_ids is not None:
+        from perception.ros.aruco_node import target_ids
+
+        target_ids(a.target_ids)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -77,6 +81,11 @@ def _parser() -> argparse.ArgumentParser:
     a.add_argument("--name", default="aruco", help="node name (outputs are /NAME/poses, /NAME/markers, ...)")
     a.add_argument("--marker-size", type=float, default=None, help="m (parameter marker_size)")
     a.add_argument("--dict", dest="dictionary", default=None, help="parameter dictionary")
+    a.add_argument(
+        "--target-ids",
+        default=None,
+        help="parameter target_ids: ids whose poses are refined, e.g. 3,7 (default: every marker's)",
+    )
     a.add_argument("--camera-frame", default=None, help="parameter camera_frame")
     a.add_argument("--image-topic", default=None, help="parameter image_topic (default /camera/image_raw)")
     a.add_argument("--camera-info-topic", default=None, help="parameter camera_info_topic")
@@ -171,6 +180,7 @@ def _aruco(a: argparse.Namespace, ros_args: list[str]) -> int:
     names = {
         "marker_size": a.marker_size,
         "dictionary": a.dictionary,
+        "target_ids": a.target_ids,
         "camera_frame": a.camera_frame,
         "image_topic": a.image_topic,
         "camera_info_topic": a.camera_info_topic,

@@ -85,6 +85,12 @@ class ArucoConfig:
     # families only), or "auto": the AprilTag library for AprilTag families (on real tag36h11 photos it decodes tags
     # OpenCV's defaults miss: benchmarks/aruco_real.py), OpenCV otherwise. Pose and refinement are the same after.
     backend: str = "auto"
+    # AprilTag library: the least black/white difference (grey levels) of a region it segments, as this fraction of
+    # the frame's grey range (1st to 99th percentile), instead of the library's fixed 5. Low-contrast texture (a
+    # floor, noise) is then never clustered and fitted: on the 640 x 480 real frames that is 2/3 of the library's
+    # time. On the real tag36h11 frames the first tag or corner changes at 0.34-0.75 of the range (a shadowed tag,
+    # tilted 70 deg); tags darker than this share of the range are lost. 0: the library's 5 grey levels.
+    apriltag_min_contrast: float = 0.2
     # The ids whose poses are refined (pattern, photometric); None: every marker. The others keep the pose of their
     # (edge-refined) corners: refinement is the cost of a frame, spend it on the markers whose pose is used.
     pose_ids: tuple[int, ...] | None = None
@@ -95,6 +101,8 @@ class ArucoConfig:
             raise ArucoError(f"unknown backend '{self.backend}'; valid: {', '.join(BACKENDS)}")
         if self.backend == "apriltag" and apriltag_family(self.dictionary) is None:
             raise ArucoError(f"backend 'apriltag' needs an AprilTag dictionary, got {self.dictionary}")
+        if not (math.isfinite(self.apriltag_min_contrast) and 0.0 <= self.apriltag_min_contrast < 1.0):
+            raise ArucoError(f"apriltag_min_contrast must be in [0, 1), got {self.apriltag_min_contrast}")
         if self.marker_border_bits < 1:
             raise ArucoError(f"marker_border_bits must be >= 1, got {self.marker_border_bits}")
         if self.detector_params is not None and not os.path.isfile(self.detector_params):

@@ -6,61 +6,107 @@ import math
 
 import cv2
 import numpy as np
+from numba import njit
 
 from perception.aruco.geometry import _NEXT
 from perception.camera import CameraModel
 
 
-def _edge_points(g: np.ndarray, c: np.ndarray, outward: np.ndarray, reach: float) -> list[np.ndarray]:
-    """Sub-pixel points of the dark-to-light edge of each side i (corner i to corner i + 1, the middle 70 % of
-    it): along its outward normal ``outward[i]``, where the intensity profile crosses halfway between its inner and
-    outer ends. One remap for the four sides (per side it costs 10x the arithmetic)."""
-    step = 0.25
-    offs = np.arange(-reach, reach + 1e-9, step)
-    bases, normals = [], []
+@njit(cache=True)
+def _side_samples(c, outward, offs):  # pragma: no cover - compiled
+    """Profile sample points (N x O x 2, float32) across the middle 70 % of each side i (corner i to i + 1) along
+    its outward normal, with their base points (N x 2), normals (N x 2) and sides (N): max(4, 0.7 x length) per
+    side."""
+    ms = np.empty(4, np.int64)
     for i in range(4):
         a, b = c[i], c[(i + 1) % 4]
-        m = max(4, int(0.7 * float(np.linalg.norm(b - a))))
-        bases.append(a + np.linspace(0.15, 0.85, m)[:, None] * (b - a))
-        normals.append(np.broadcast_to(outward[i], (m, 2)))
-    base, nrm = np.concatenate(bases), np.concatenate(normals)
-    pts = (base[:, None, :] + offs[None, :, None] * nrm[:, None, :]).astype(np.float32)
+        ms[i] = max(4, int(0.7 * math.hypot(b[0] - a[0], b[1] - a[1])))
+    n = int(ms.sum())
+    base = np.empty((n, 2))
+    nrm = np.empty((n, 2))
+    side = np.empty(n, np.int64)
+    pts = np.empty((n, offs.shape[0], 2), np.float32)
+    k = 0
+    for i in range(4):
+        a, b = c[i], c[(i + 1) % 4]
+        m = ms[i]
+        for q in range(m):
+            t = 0.15 + 0.7 * q / (m - 1)  # np.linspace(0.15, 0.85, m)
+            base[k, 0] = a[0] + t * (b[0] - a[0])
+            base[k, 1] = a[1] + t * (b[1] - a[1])
+            nrm[k, 0], nrm[k, 1] = outward[i, 0], outward[i, 1]
+            side[k] = i
+            for o in range(offs.shape[0]):
+                pts[k, o, 0] = base[k, 0] + offs[o] * nrm[k, 0]
+                pts[k, o, 1] = base[k, 1] + offs[o] * nrm[k, 1]
+            k += 1
+    return base, nrm, side, pts
+
+
+@njit(cache=True)
+def _crossings(prof, offs, step):  # pragma: no cover - compiled
+    """Per profile (dark inside to light outside): the offset where it first crosses halfway between its ends,
+    interpolated linearly, and whether that is a clean crossing (contrast > 10, below before, above at)."""
+    n, o = prof.shape
+    s = np.empty(n)
+    ok = np.empty(n, np.bool_)
+    for r in range(n):
+        lo, hi = prof[r, 0], prof[r, o - 1]
+        mid = 0.5 * (lo + hi)
+        j = o - 1
+        for q in range(o):
+            if prof[r, q] >= mid:
+                j = q
+                break
+        else:
+            j = 0  # argmax of an all-False row
+        j = min(max(j, 1), o - 1)
+        p0, p1 = prof[r, j - 1], prof[r, j]
+        ok[r] = (hi - lo > 10.0) and p1 >= mid and not p0 >= mid
+        frac = (mid - p0) / max(p1 - p0, 1e-6)
+        s[r] = offs[j - 1] + min(max(frac, 0.0), 1.0) * step
+    return s, ok
+
+
+def _edge_points(g: np.ndarray, c: np.ndarray, outward: np.ndarray, reach: float):
+    """Sub-pixel points of the dark-to-light edge of each side i (corner i to corner i + 1, the middle 70 % of
+    it): along its outward normal ``outward[i]``, where the intensity profile crosses halfway between its inner and
+    outer ends; (N x 2 points, N sides). One remap for the four sides (per side it costs 10x the arithmetic)."""
+    step = 0.25
+    offs = np.arange(-reach, reach + 1e-9, step)
+    base, nrm, side, pts = _side_samples(c, outward, offs)
     prof = cv2.remap(g, pts[..., 0], pts[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    lo, hi = prof[:, 0], prof[:, -1]
-    mid = 0.5 * (lo + hi)
-    above = prof >= mid[:, None]
-    j = np.clip(np.argmax(above, axis=1), 1, len(offs) - 1)
-    rows = np.arange(len(base))
-    p0, p1 = prof[rows, j - 1], prof[rows, j]
-    ok = (hi - lo > 10.0) & above[rows, j] & ~above[rows, j - 1]
-    frac = (mid - p0) / np.maximum(p1 - p0, 1e-6)
-    s = offs[j - 1] + np.clip(frac, 0.0, 1.0) * step
+    s, ok = _crossings(prof, offs, step)
     found = base + s[:, None] * nrm
-    split = np.cumsum([len(x) for x in bases])[:-1]
-    return [f[k] for f, k in zip(np.split(found, split), np.split(ok, split))]
+    return found[ok], side[ok]
 
 
-def _fit_line(pts: np.ndarray) -> np.ndarray | None:
-    """Homogeneous line (a, b, c), a^2 + b^2 = 1, by total least squares with one round of outlier rejection."""
+@njit(cache=True)
+def _fit_line(pts):  # pragma: no cover - compiled
+    """Homogeneous line (a, b, c), a^2 + b^2 = 1, by total least squares with one round of outlier rejection;
+    all NaN when fewer than 3 points are left."""
+    out = np.full(3, np.nan)
+    nx, ny, mux, muy = 1.0, 0.0, 0.0, 0.0
     for _ in range(2):
-        if len(pts) < 3:
-            return None
-        mu = pts.mean(axis=0)
-        d = pts - mu
-        sxx, syy, sxy = float(d[:, 0] @ d[:, 0]), float(d[:, 1] @ d[:, 1]), float(d[:, 0] @ d[:, 1])
+        n = pts.shape[0]
+        if n < 3:
+            return out
+        mux, muy = pts[:, 0].mean(), pts[:, 1].mean()
+        dx, dy = pts[:, 0] - mux, pts[:, 1] - muy
+        sxx, syy, sxy = (dx * dx).sum(), (dy * dy).sum(), (dx * dy).sum()
         # the scatter's least direction (the line's normal), in closed form for a 2 x 2 symmetric matrix
         lam = 0.5 * (sxx + syy) - math.hypot(0.5 * (sxx - syy), sxy)
-        v1, v2 = (sxy, lam - sxx), (lam - syy, sxy)
-        v = v1 if v1[0] * v1[0] + v1[1] * v1[1] >= v2[0] * v2[0] + v2[1] * v2[1] else v2
-        n = math.hypot(v[0], v[1])
-        normal = np.array([v[0] / n, v[1] / n]) if n > 0 else np.array([1.0, 0.0])
-        res = d @ normal
-        scale = 1.4826 * np.median(np.abs(res))
-        keep = np.abs(res) <= 3.0 * scale + 1e-12
+        v1x, v1y, v2x, v2y = sxy, lam - sxx, lam - syy, sxy
+        vx, vy = (v1x, v1y) if v1x * v1x + v1y * v1y >= v2x * v2x + v2y * v2y else (v2x, v2y)
+        nv = math.hypot(vx, vy)
+        nx, ny = (vx / nv, vy / nv) if nv > 0 else (1.0, 0.0)
+        res = np.abs(dx * nx + dy * ny)
+        keep = res <= 3.0 * 1.4826 * np.median(res) + 1e-12
         if keep.all():
             break
         pts = pts[keep]
-    return np.array([normal[0], normal[1], -normal @ mu])
+    out[0], out[1], out[2] = nx, ny, -(nx * mux + ny * muy)
+    return out
 
 
 def refine_corners_by_edges(
@@ -80,12 +126,16 @@ def refine_corners_by_edges(
         d = (b - a) / max(float(np.linalg.norm(b - a)), 1e-9)
         n = np.array([-d[1], d[0]])
         outward[i] = -n if np.dot(n, 0.5 * (a + b) - centre) < 0 else n
-    lines = []
-    for pts in _edge_points(g, c, outward, reach):
-        if camera is not None and len(pts):
+    pts, side = _edge_points(g, c, outward, reach)
+    if camera is not None and len(pts):
+        if np.any(camera.dist):
             pts = cv2.undistortPoints(pts.reshape(-1, 1, 2), camera.K, camera.dist).reshape(-1, 2)
-        line = _fit_line(pts)
-        if line is None:
+        else:  # no distortion: K's inverse alone
+            pts = np.column_stack([pts, np.ones(len(pts))]) @ np.linalg.inv(camera.K)[:2].T
+    lines = []
+    for i in range(4):
+        line = _fit_line(np.ascontiguousarray(pts[side == i]))
+        if not np.isfinite(line[0]):
             return c
         lines.append(line)
     out = np.empty((4, 2))

@@ -196,6 +196,43 @@ def read_detector_parameters(path: str, params: cv2.aruco.DetectorParameters) ->
 
 
 _APRILTAG_DETECTORS: dict[str, object] = {}  # family -> the library's detector, made once per process
+_APRILTAG_DEFAULT_WHITE_BLACK_DIFF = 5  # the library's own qtp.min_white_black_diff
+
+
+def _quad_thresh_params(det):
+    """The library's quad-threshold parameters (``apriltag_quad_thresh_params``, the struct after the fields
+    pupil-apriltags wraps) as a ctypes structure to write, or None when what is there is not the library's defaults
+    (another layout: then they are left alone)."""
+    import ctypes
+
+    from pupil_apriltags.bindings import _ApriltagDetector
+
+    class _QuadThreshParams(ctypes.Structure):
+        _fields_ = [
+            ("min_cluster_pixels", ctypes.c_int),
+            ("max_nmaxima", ctypes.c_int),
+            ("critical_rad", ctypes.c_float),
+            ("cos_critical_rad", ctypes.c_float),
+            ("max_line_fit_mse", ctypes.c_float),
+            ("min_white_black_diff", ctypes.c_int),
+            ("deglitch", ctypes.c_int),
+        ]
+
+    class _Full(ctypes.Structure):
+        _fields_ = [*_ApriltagDetector._fields_, ("qtp", _QuadThreshParams)]
+
+    try:
+        q = ctypes.cast(det.tag_detector_ptr, ctypes.POINTER(_Full)).contents.qtp
+    except (AttributeError, TypeError, ValueError):
+        return None
+    defaults = (q.min_cluster_pixels, q.max_nmaxima, q.min_white_black_diff, q.deglitch)
+    return q if defaults == (5, 10, _APRILTAG_DEFAULT_WHITE_BLACK_DIFF, 0) else None
+
+
+def grey_range(gray: np.ndarray) -> int:
+    """The frame's grey range: 99th minus 1st percentile (from the histogram: 0.1 ms for 640 x 480)."""
+    h = cv2.calcHist([gray], [0], None, [256], [0, 256]).ravel().cumsum()
+    return int(np.searchsorted(h, 0.99 * h[-1])) - int(np.searchsorted(h, 0.01 * h[-1]))
 
 
 def _apriltag_detector(family: str):
@@ -214,6 +251,7 @@ def _apriltag_detector(family: str):
         det = _APRILTAG_DETECTORS[family] = _KeptDetector(
             families=family, nthreads=1, quad_decimate=1.0, refine_edges=True
         )
+        det.quad_thresh = _quad_thresh_params(det)
     return det
 
 
@@ -283,6 +321,11 @@ class ArucoDetector:
         """(id, 4 x 2 corners TL TR BR BL) of the decoded markers, sorted by id: OpenCV's detector, or the AprilTag
         library's for AprilTag families (``ArucoConfig.backend``)."""
         if self._apriltag is not None:
+            qtp = self._apriltag.quad_thresh  # one detector per family for the process: set for every frame
+            if qtp is not None:
+                frac = self.config.apriltag_min_contrast
+                floor = int(round(frac * grey_range(gray))) if frac > 0 else 0
+                qtp.min_white_black_diff = max(_APRILTAG_DEFAULT_WHITE_BLACK_DIFF, floor)
             tags = self._apriltag.detect(gray)
             max_hamming = _APRILTAG_MAX_HAMMING.get(self._family, 2)
             # the library's corners start one corner off and run the other way round: reorder to

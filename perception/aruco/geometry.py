@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -15,17 +17,21 @@ _NEXT, _PREV = np.array([1, 2, 3, 0]), np.array([3, 0, 1, 2])  # np.roll's indic
 
 
 def quad_shape(corners: np.ndarray) -> tuple[float, float, float]:
-    """(area px^2, shortest side px, largest |corner angle - 90| degrees) of a 4 x 2 quadrilateral."""
-    c = np.asarray(corners, dtype=np.float64)
-    x, y = c[:, 0], c[:, 1]
-    area = 0.5 * abs(float(np.dot(x, y[_NEXT]) - np.dot(y, x[_NEXT])))
-    edges = c[_NEXT] - c
-    sides = np.sqrt(np.sum(edges * edges, axis=1))
-    a, b = -edges[_PREV], edges  # at each corner: to the previous corner, to the next
-    with np.errstate(invalid="ignore", divide="ignore"):
-        cosang = np.sum(a * b, axis=1) / (sides[_PREV] * sides)
-    ang = np.degrees(np.arccos(np.clip(np.nan_to_num(cosang, nan=1.0), -1.0, 1.0)))
-    return area, float(sides.min()), float(np.max(np.abs(ang - 90.0)))
+    """(area px^2, shortest side px, largest |corner angle - 90| degrees) of a 4 x 2 quadrilateral (a corner
+    with a zero-length side counts as 0 degrees). Scalar arithmetic: on four points numpy's overhead is 10x it."""
+    c = np.asarray(corners, dtype=np.float64).reshape(4, 2).tolist()
+    area2 = sum(c[i][0] * c[(i + 1) % 4][1] - c[i][1] * c[(i + 1) % 4][0] for i in range(4))
+    ex = [c[(i + 1) % 4][0] - c[i][0] for i in range(4)]
+    ey = [c[(i + 1) % 4][1] - c[i][1] for i in range(4)]
+    sides = [math.hypot(ex[i], ey[i]) for i in range(4)]
+    worst = 0.0
+    for i in range(4):  # at corner i: to the previous corner (-edge i-1) and to the next (edge i)
+        den = sides[i - 1] * sides[i]
+        cos = -(ex[i - 1] * ex[i] + ey[i - 1] * ey[i]) / den if den > 0 else 1.0
+        if cos != cos:  # NaN from non-finite corners
+            cos = 1.0
+        worst = max(worst, abs(math.degrees(math.acos(min(1.0, max(-1.0, cos)))) - 90.0))
+    return 0.5 * abs(area2), min(sides), worst
 
 
 def rotation_angle_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:

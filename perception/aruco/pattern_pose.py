@@ -81,11 +81,11 @@ def pattern_edge_points(
     if float(sides.min()) / bits < min_cell_px:  # cells too narrow along the shortest side
         return None
     g = gray if gray.dtype == np.float32 else gray.astype(np.float32)
-    obj4 = square_object_points(marker_size)
-    Hm = cv2.getPerspectiveTransform(obj4[:, :2].astype(np.float32), c.astype(np.float32)).astype(np.float64)
 
     def homography(XY: np.ndarray) -> np.ndarray:
-        q = np.column_stack([XY, np.ones(len(XY))]) @ Hm.T
+        obj4 = square_object_points(marker_size)
+        Hm = cv2.getPerspectiveTransform(obj4[:, :2].astype(np.float32), c.astype(np.float32))
+        q = np.column_stack([XY, np.ones(len(XY))]) @ Hm.astype(np.float64).T
         return q[:, :2] / q[:, 2:3]
 
     img_of = project if project is not None else homography
@@ -114,26 +114,57 @@ def pattern_edge_points(
     nn = np.column_stack(
         [-d[:, 1], d[:, 0]]
     )  # image left of a -> b (y down): the white side (marker y up flips)
-    base = img3[0].reshape(S, m, 2)
-    prof_pts = base[:, :, None, :] + offs[None, None, :, None] * nn.reshape(S, m, 1, 2)  # S x m x O x 2
-    flat = prof_pts.reshape(S * m, len(offs), 2).astype(np.float32)
-    prof = cv2.remap(g, flat[..., 0], flat[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    lo, hi = prof[:, 0], prof[:, -1]
-    mid = 0.5 * (lo + hi)
-    above = prof >= mid[:, None]
-    j = np.clip(np.argmax(above, axis=1), 1, len(offs) - 1)
-    rows = np.arange(len(prof))
-    ok = (hi - lo > 10.0) & above[rows, j] & ~above[rows, j - 1] & (above.sum(axis=1) == len(offs) - j)
-    # the edge where a step of the same area would be (first moment): unlike the half-way crossing of the
-    # interpolated profile, it does not depend on the edge's sub-pixel phase
-    u = np.clip((prof - lo[:, None]) / np.maximum(hi - lo, 1e-6)[:, None], 0.0, 1.0)
-    area = step * (u[:, 1:-1].sum(axis=1) + 0.5 * (u[:, 0] + u[:, -1]))
-    s_off = offs[-1] - area
-    found = base.reshape(-1, 2) + s_off[:, None] * nn
+    base = np.ascontiguousarray(img3[0])
+    mx, my = _profile_points(base, np.ascontiguousarray(nn), offs)
+    prof = cv2.remap(g, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    s_off, ok = _step_offsets(prof, offs, step)
+    found = base + s_off[:, None] * nn
     seg = np.repeat(np.arange(S), m)
     if int(ok.sum()) < 12:
         return None
     return found[ok], seg[ok]
+
+
+@njit(cache=True)
+def _profile_points(base, nn, offs):  # pragma: no cover - compiled
+    """The remap maps (float32 x and y, N x O) of the profiles through each base point along its normal."""
+    n, o = base.shape[0], offs.shape[0]
+    mx = np.empty((n, o), np.float32)
+    my = np.empty((n, o), np.float32)
+    for i in range(n):
+        for k in range(o):
+            mx[i, k] = base[i, 0] + offs[k] * nn[i, 0]
+            my[i, k] = base[i, 1] + offs[k] * nn[i, 1]
+    return mx, my
+
+
+@njit(cache=True)
+def _step_offsets(prof, offs, step):  # pragma: no cover - compiled
+    """Per profile (black to white): the offset of the edge where a step of the same area would be (first moment:
+    unlike the half-way crossing of the interpolated profile, it does not depend on the edge's sub-pixel phase),
+    and whether the profile is a clean step (contrast > 10 grey levels, crossing half-way once, upwards)."""
+    n, o = prof.shape
+    s_off = np.empty(n)
+    ok = np.empty(n, np.bool_)
+    for r in range(n):
+        lo, hi = prof[r, 0], prof[r, o - 1]
+        mid = 0.5 * (lo + hi)
+        first, count = -1, 0
+        for k in range(o):
+            if prof[r, k] >= mid:
+                count += 1
+                if first < 0:
+                    first = k
+        j = min(max(first if first >= 0 else 0, 1), o - 1)
+        ok[r] = hi - lo > 10.0 and prof[r, j] >= mid and not prof[r, j - 1] >= mid and count == o - j
+        span = max(hi - lo, 1e-6)
+        acc = 0.0
+        for k in range(1, o - 1):
+            acc += min(max((prof[r, k] - lo) / span, 0.0), 1.0)
+        u0 = min(max((prof[r, 0] - lo) / span, 0.0), 1.0)
+        u1 = min(max((prof[r, o - 1] - lo) / span, 0.0), 1.0)
+        s_off[r] = offs[o - 1] - step * (acc + 0.5 * (u0 + u1))
+    return s_off, ok
 
 
 @njit(cache=True)

@@ -165,7 +165,9 @@ def _plane_coords(rays, Hinv, Hm, fx, fy, out):
 
 
 def _pixel_rays(pixels: np.ndarray, camera: CameraModel) -> np.ndarray:
-    """N x 3 undistorted rays (x, y, 1) of integer pixel centres."""
+    """N x 3 undistorted rays (x, y, 1) of integer pixel centres (without distortion: K's inverse alone)."""
+    if not np.any(camera.dist):
+        return np.column_stack([pixels.astype(np.float64), np.ones(len(pixels))]) @ np.linalg.inv(camera.K).T
     und = cv2.undistortPoints(pixels.reshape(-1, 1, 2).astype(np.float64), camera.K, camera.dist).reshape(
         -1, 2
     )
@@ -206,6 +208,7 @@ class _Model:
         self.I = gray[pixels[:, 1], pixels[:, 0]].astype(np.float64)
         self.rays = _pixel_rays(pixels, camera)
         self.fx, self.fy = float(camera.K[0, 0]), float(camera.K[1, 1])
+        self._last = None  # (pose and blur, white(...)) of the last evaluation
 
     def marker_xy(self, rvec, tvec):
         """(x, y) on the marker plane of each pixel's ray, and the plane-to-ray homography."""
@@ -241,9 +244,19 @@ class _Model:
         contrast = (coef[3] - coef[0]) + (coef[4] - coef[1]) * xs + (coef[5] - coef[2]) * ys
         return self.I - A @ coef, contrast, A
 
+    def _white_at(self, params):
+        """:meth:`white` at the pose and blur of ``params``, kept for the last parameters asked (the Jacobian at an
+        accepted step is taken where its residuals were just evaluated)."""
+        key = np.asarray(params[:7], dtype=np.float64)
+        if self._last is not None and np.array_equal(self._last[0], key):
+            return self._last[1]
+        out = self.white(key[:3], key[3:6], abs(key[6]))
+        self._last = (key.copy(), out)
+        return out
+
     def residuals(self, params):
         """Residuals (grey levels) of parameters (rvec, tvec, blur, gamma), the lighting solved linearly."""
-        W, _, _, _, x, y = self.white(params[:3], params[3:6], abs(params[6]))
+        W, _, _, _, x, y = self._white_at(params)
         return self._lighting(np.maximum(W, 1e-9) ** max(params[7], 0.2), x, y)[0]
 
     def jacobian(self, params):
@@ -251,23 +264,57 @@ class _Model:
         intersection, then dW/dx, dW/dy in closed form), blur and gamma in closed form, then the 6 lighting
         coefficients (at their linear solution): solving for all together keeps the coupling of tilt and lighting
         gradient in each step (holding the lighting fixed converges slowly along it)."""
-        rvec, tvec, blur, gamma = params[:3], params[3:6], abs(params[6]), max(params[7], 0.2)
-        W, gx, gy, gb, x, y = self.white(rvec, tvec, blur)
+        blur, gamma = abs(params[6]), max(params[7], 0.2)
+        W, gx, gy, gb, x, y = self._white_at(params)
         Wc = np.maximum(W, 1e-9)
         Wg = Wc**gamma
         r, contrast, A = self._lighting(Wg, x, y)
         dM_dW = contrast * gamma * Wc ** (gamma - 1.0)
         J = np.empty((len(r), 14))
         J[:, 8:] = -A
+        # the six perturbed poses' ray-plane intersections in one product (6 x N x 3)
+        hs = np.array([1e-6] * 3 + [1e-6 * max(abs(params[5]), 1e-3)] * 3)
+        Hinv = np.empty((6, 3, 3))
         for k in range(6):
-            h = 1e-6 if k < 3 else 1e-6 * max(abs(params[5]), 1e-3)
             p = np.array(params[:6], dtype=np.float64)
-            p[k] += h
-            xk, yk, _ = self.marker_xy(p[:3], p[3:6])
-            J[:, k] = -dM_dW * (gx * (xk - x) + gy * (yk - y)) / h
+            p[k] += hs[k]
+            Hinv[k] = np.linalg.inv(_plane_homography(p[:3], p[3:6]))
+        q = self.rays @ Hinv.transpose(0, 2, 1)
+        xk, yk = q[:, :, 0] / q[:, :, 2], q[:, :, 1] / q[:, :, 2]
+        J[:, :6] = (-dM_dW * (gx * (xk - x) + gy * (yk - y)) / hs[:, None]).T
         J[:, 6] = -dM_dW * gb * (1.0 if params[6] >= 0 else -1.0) * (1.0 if blur > 0.02 else 0.0)
         J[:, 7] = -contrast * Wg * np.log(Wc)
         return r, J
+
+
+@njit(cache=True)
+def _near_boundaries(rays, Hinv, grid, x_left, y_top, cell, m, band):  # pragma: no cover - compiled
+    """Per ray: whether it meets the marker plane (through Hinv) in front of the camera, within ``m`` of the
+    centre along both axes, and within ``band`` (marker units) of a boundary between cells of different colour of
+    ``grid`` (1 = white; outside it: white)."""
+    n_g = grid.shape[0]
+    keep = np.zeros(rays.shape[0], np.bool_)
+    for i in range(rays.shape[0]):
+        q0 = Hinv[0, 0] * rays[i, 0] + Hinv[0, 1] * rays[i, 1] + Hinv[0, 2] * rays[i, 2]
+        q1 = Hinv[1, 0] * rays[i, 0] + Hinv[1, 1] * rays[i, 1] + Hinv[1, 2] * rays[i, 2]
+        q2 = Hinv[2, 0] * rays[i, 0] + Hinv[2, 1] * rays[i, 1] + Hinv[2, 2] * rays[i, 2]
+        x, y = q0 / q2, q1 / q2
+        if not (q2 > 0 and abs(x) <= m and abs(y) <= m):
+            continue
+        fx, fy = (x - x_left) / cell, (y_top - y) / cell
+        row, col = int(math.floor(fy)), int(math.floor(fx))
+        jx, jy = int(np.rint(fx)), int(np.rint(fy))
+        near = False
+        if abs(fx - jx) * cell < band:
+            a = grid[row, jx - 1] if (0 <= row < n_g and 0 <= jx - 1 < n_g) else 1.0
+            b = grid[row, jx] if (0 <= row < n_g and 0 <= jx < n_g) else 1.0
+            near = a != b
+        if not near and abs(fy - jy) * cell < band:
+            a = grid[jy - 1, col] if (0 <= jy - 1 < n_g and 0 <= col < n_g) else 1.0
+            b = grid[jy, col] if (0 <= jy < n_g and 0 <= col < n_g) else 1.0
+            near = a != b
+        keep[i] = near
+    return keep
 
 
 def select_pixels(gray, camera, grid, marker_size, rvec, tvec, band_px=2.5, max_pixels=800, seed=0):
@@ -287,24 +334,13 @@ def select_pixels(gray, camera, grid, marker_size, rvec, tvec, band_px=2.5, max_
         return np.empty((0, 2), dtype=np.int64)
     uu, vv = np.meshgrid(np.arange(u0, u1 + 1), np.arange(v0, v1 + 1))
     pix = np.column_stack([uu.ravel(), vv.ravel()])
-    x, y, in_front = _plane_xy(_pixel_rays(pix, camera), Hm)
     side_px = float(np.mean(np.linalg.norm(np.roll(uv, -1, axis=0) - uv, axis=1))) * marker_size / (2 * m)
     band = band_px * marker_size / max(side_px, 1e-9)  # marker units
     x_left, y_top = -marker_size / 2 - cell, marker_size / 2 + cell
-    fx, fy = (x - x_left) / cell, (y_top - y) / cell
-    n = grid.shape[0]
-
-    def colour(r, c):
-        inside = (r >= 0) & (r < n) & (c >= 0) & (c < n)
-        out = np.ones(len(r))
-        out[inside] = grid[r[inside], c[inside]]
-        return out
-
-    row, col = np.floor(fy).astype(int), np.floor(fx).astype(int)
-    jx, jy = np.rint(fx).astype(int), np.rint(fy).astype(int)
-    near_v = (np.abs(fx - jx) * cell < band) & (colour(row, jx - 1) != colour(row, jx))
-    near_h = (np.abs(fy - jy) * cell < band) & (colour(jy - 1, col) != colour(jy, col))
-    keep = (np.abs(x) <= m) & (np.abs(y) <= m) & in_front & (near_v | near_h)
+    keep = _near_boundaries(
+        _pixel_rays(pix, camera), np.linalg.inv(Hm), np.ascontiguousarray(grid, dtype=np.float64),
+        x_left, y_top, cell, m, band,
+    )  # fmt: skip
     pix = pix[keep]
     if len(pix) > max_pixels:
         pix = pix[np.sort(np.random.default_rng(seed).choice(len(pix), max_pixels, replace=False))]

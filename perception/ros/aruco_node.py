@@ -40,6 +40,9 @@ DEFAULTS = {
     "dictionary": "DICT_ARUCO_ORIGINAL",
     "pose_points": "pattern",  # ArucoConfig.pose_points: "pattern" (every cell edge) or "corners"
     "photometric": True,  # ArucoConfig.photometric: small markers refined on the whole rendered pattern
+    # ArucoConfig.pose_ids: the ids whose poses are refined, comma-separated ("" : every marker's); the others keep
+    # the pose of their corners (refinement is most of a frame's time: spend it on the markers whose pose is used)
+    "target_ids": "",
     "camera_frame": "",
     "image_topic": "/camera/image_raw",
     "camera_info_topic": "/camera/camera_info",
@@ -47,7 +50,16 @@ DEFAULTS = {
 
 
 #: the parameters a running node takes (``ros2 param set``: the detectors are rebuilt); the topics are fixed
-RUNTIME = ("marker_size", "dictionary", "pose_points", "photometric", "camera_frame")
+RUNTIME = ("marker_size", "dictionary", "pose_points", "photometric", "target_ids", "camera_frame")
+
+
+def target_ids(text) -> tuple[int, ...] | None:
+    """The ``target_ids`` parameter ("3,7") as ArucoConfig.pose_ids; None (every marker) when empty."""
+    items = [v.strip() for v in str(text).split(",") if v.strip()]
+    try:
+        return tuple(int(v) for v in items) if items else None
+    except ValueError:
+        raise ArucoError(f"target_ids {str(text)[:80]!r}: expected comma-separated integers") from None
 
 
 def detector_configs(p: dict) -> list[ArucoConfig]:
@@ -55,12 +67,14 @@ def detector_configs(p: dict) -> list[ArucoConfig]:
     names = [d.strip() for d in str(p["dictionary"]).split(",") if d.strip()]
     if not names:
         raise ArucoError("dictionary: name at least one dictionary")
+    pose_ids = target_ids(p["target_ids"])
     return [
         ArucoConfig(
             dictionary=name,
             marker_size=float(p["marker_size"]),
             pose_points=str(p["pose_points"]),
             photometric=bool(p["photometric"]),
+            pose_ids=pose_ids,
         )
         for name in names
     ]

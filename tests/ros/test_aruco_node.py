@@ -112,3 +112,28 @@ def test_best_effort_camera_ids_dictionaries_and_runtime_parameters(graph):
     assert not refused.successful and "DICT_NOPE" in refused.reason
     fixed = aruco.set_parameters([Parameter("image_topic", value="/other")])[0]
     assert not fixed.successful and "fixed" in fixed.reason
+
+
+def test_target_ids_parameter_refines_only_those_markers(graph):
+    """``target_ids`` reaches the detectors as ArucoConfig.pose_ids, at start and while the node runs; empty is
+    every marker, a bad value is refused; the command line checks it before the node starts."""
+    from rclpy.parameter import Parameter
+
+    from behaviors.ros.cli import _check_aruco, _parser
+    from perception.aruco import ArucoError
+    from perception.ros.aruco_node import ArucoNode
+
+    ctx, ex, add = graph
+    params = [
+        Parameter("dictionary", value="DICT_4X4_50, DICT_6X6_250"),
+        Parameter("target_ids", value="9, 4"),
+    ]
+    aruco = add(ArucoNode("aruco_targets", context=ctx, parameter_overrides=params))
+    assert [c.pose_ids for c in aruco.configs] == [(9, 4), (9, 4)]
+    assert aruco.set_parameters([Parameter("target_ids", value="")])[0].successful
+    assert [c.pose_ids for c in aruco.configs] == [None, None]
+    refused = aruco.set_parameters([Parameter("target_ids", value="9,x")])[0]
+    assert not refused.successful and "target_ids" in refused.reason
+    assert [c.pose_ids for c in aruco.configs] == [None, None]
+    with pytest.raises(ArucoError, match="target_ids"):
+        _check_aruco(_parser().parse_args(["aruco", "--target-ids", "3;7"]))
