@@ -18,6 +18,19 @@ two runs adopts a different number of features (one feature kept a frame longer 
 to another intensity frame), every later id names a different feature, so the figure by id and time
 (``mean_track_diff_px_by_id``) compares unrelated features from there on; it is printed for reference. The last line
 printed is one JSON object.
+
+**The floor** (``floor_*``): the least work any tracker of this kind must do on the same events, one compiled pass
+(numba, one thread) over the same structured event array: read each event's x and y, set its pixel of a binary frame,
+and every 1000 events (the paper's bin) scan 30 patches of 19×19 px (fixed centres on a 6×5 grid inside the sensor)
+counting the event pixels in them, then clear the pixels set. It does no detection, no data-point filter and no ICP: it
+is a lower bound on the cost, not a tracker. It is measured in this run, interleaved with the tracker runs it is
+compared with (floor, tracker, floor, tracker, ...), on CPU time (``time.process_time``: on the shared machine the
+wall clock also counts the time other processes hold the core) and wall time. ``fraction_of_floor_*`` is the tracker's
+events/s over the floor's, each the median of ``--repeats`` runs, for the ``default`` preset (``fast`` backend) and the
+paper preset on the ``fast`` backend; the load average is printed with them.
+
+**Backend agreement** (``paper_agree_*``): the paper preset exactly (integer corners and model points), open3d against
+fast, compared row by row by id and time: the same set of (id, t) rows, and the mean and largest distance over them.
 """
 
 from __future__ import annotations
@@ -35,6 +48,7 @@ from dataclasses import replace  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
+from numba import njit  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -66,6 +80,7 @@ def track_diff(a: np.ndarray, b: np.ndarray) -> dict:
         "mean_px": float(d.mean()) if d.size else float("nan"),
         "p99_px": float(np.percentile(d, 99)) if d.size else float("nan"),
         "max_px": float(d.max()) if d.size else float("nan"),
+        "same_rows": len(a) == len(b) == int(d.size),
     }
 
 
@@ -99,6 +114,82 @@ def feature_diff(a: np.ndarray, b: np.ndarray) -> dict:
         "mean_px": float(d.mean()) if d.size else float("nan"),
         "p99_px": float(np.percentile(d, 99)) if d.size else float("nan"),
     }
+
+
+FLOOR_BIN = 1000  # events per frame (the paper's bin)
+FLOOR_GRID = (6, 5)  # patch centres across x, y: 30 patches
+FLOOR_HALF = 9  # 19 x 19 px patches
+
+
+@njit(cache=True)
+def _floor_pass(x, y, w, h, n_bin, cx, cy, half):
+    """Bin the events into binary frames of n_bin events and count the event pixels of every patch, one pass."""
+    img = np.zeros((h, w), np.uint8)
+    total = 0
+    for s in range(0, len(x) - n_bin + 1, n_bin):
+        for i in range(s, s + n_bin):
+            img[y[i], x[i]] = 255
+        for k in range(len(cx)):
+            for yy in range(cy[k] - half, cy[k] + half + 1):
+                for xx in range(cx[k] - half, cx[k] + half + 1):
+                    if img[yy, xx]:
+                        total += 1
+        for i in range(s, s + n_bin):
+            img[y[i], x[i]] = 0
+    return total
+
+
+def floor_centres(sensor_size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    w, h = sensor_size
+    gx, gy = np.meshgrid(
+        np.linspace(FLOOR_HALF, w - 1 - FLOOR_HALF, FLOOR_GRID[0]).astype(np.int64),
+        np.linspace(FLOOR_HALF, h - 1 - FLOOR_HALF, FLOOR_GRID[1]).astype(np.int64),
+    )
+    return gx.ravel().copy(), gy.ravel().copy()
+
+
+def floor_run(events: np.ndarray, sensor_size: tuple[int, int]) -> dict:
+    """One timed pass of the floor over ``events`` (the structured array, as the tracker reads it)."""
+    cx, cy = floor_centres(sensor_size)
+    w, h = sensor_size
+    t0, c0 = time.perf_counter(), time.process_time()
+    total = _floor_pass(events["x"], events["y"], w, h, FLOOR_BIN, cx, cy, FLOOR_HALF)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return {"events_per_s": events.size / wall, "events_per_s_cpu": events.size / cpu, "pixels": int(total)}
+
+
+def floor_and_trackers(events, frames, sensor_size, gt, duration: float, repeats: int) -> dict:
+    """The floor and the fast tracker (default preset, paper preset), interleaved, ``repeats`` times each; medians."""
+    from tracker.config import preset
+
+    cfgs = {"default": preset("default"), "paper_fast": replace(preset("paper"), backend="fast")}
+    floor_run(events[: 2 * FLOOR_BIN], sensor_size)  # compile / load the floor before timing
+    floors, runs = [floor_run(events, sensor_size)], {k: [] for k in cfgs}
+    for _ in range(repeats):
+        for name, cfg in cfgs.items():
+            runs[name].append(run(cfg, events, frames, sensor_size, gt, duration))
+            floors.append(floor_run(events, sensor_size))
+    load = os.getloadavg()
+    med = {k: float(np.median([f[k] for f in floors])) for k in ("events_per_s", "events_per_s_cpu")}
+    out = {"floor_events_per_s": med["events_per_s"], "floor_events_per_s_cpu": med["events_per_s_cpu"]}
+    print(
+        f"[floor] bin {FLOOR_BIN} events, scan {len(floor_centres(sensor_size)[0])} patches of "
+        f"{2 * FLOOR_HALF + 1}x{2 * FLOOR_HALF + 1}, one compiled pass: {med['events_per_s_cpu']:,.0f} events/s "
+        f"(CPU time), {med['events_per_s']:,.0f} (wall); {len(floors)} runs; load average {load[0]:.2f} "
+        f"{load[1]:.2f} {load[2]:.2f}"
+    )
+    for name, rs in runs.items():
+        eps_cpu = float(np.median([events.size / r["cpu_s"] for r in rs]))
+        eps = float(np.median([r["events_per_s"] for r in rs]))
+        frac_cpu, frac = eps_cpu / med["events_per_s_cpu"], eps / med["events_per_s"]
+        print(
+            f"[floor] {name:10s} fast: {eps_cpu:12,.0f} events/s CPU ({100 * frac_cpu:.1f} % of the floor), "
+            f"{eps:12,.0f} wall ({100 * frac:.1f} %); stage seconds of the last run {rs[-1]['seconds']}"
+        )
+        out |= {f"{name}_events_per_s_cpu": eps_cpu, f"{name}_events_per_s": eps}
+        out |= {f"fraction_of_floor_{name}_cpu": frac_cpu, f"fraction_of_floor_{name}": frac}
+    out["load_average"] = [round(v, 2) for v in load]
+    return out
 
 
 def run(cfg, events, frames, sensor_size, gt, duration: float) -> dict:
@@ -148,6 +239,8 @@ def compare(label: str, cfg, events, frames, sensor_size, gt, duration: float) -
         "rows_matched": fdiff["rows_matched"],
         "tracks_common": fdiff["tracks_common"],
         "mean_track_diff_px_by_id": diff["mean_px"],
+        "max_track_diff_px_by_id": diff["max_px"],
+        "same_rows_by_id": diff["same_rows"],
         "rows_matched_by_id": diff["rows_matched"],
         "fast_rtf_cpu": fast_run["rtf_cpu"],
         "open3d_rtf_cpu": o3d_run["rtf_cpu"],
@@ -167,6 +260,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default="out/bench", help="where the recording is cached")
     ap.add_argument("--set", nargs="*", default=DEFAULT_SET, help="tracker overrides on the paper preset")
     ap.add_argument("--no-paper-int", action="store_true", help="skip the run on integer model points")
+    ap.add_argument("--no-rigid", action="store_true", help="skip the open3d/fast run with --set")
+    ap.add_argument("--repeats", type=int, default=3, help="tracker runs per preset against the floor")
     args = ap.parse_args(argv)
 
     import open3d as o3d
@@ -191,16 +286,20 @@ def main(argv: list[str] | None = None) -> int:
         track_events(warm, ListFrameSource([ArrayFrame(t, i) for t, i in frames]), ds.sensor_size,
                      replace(preset("paper"), backend=be))  # fmt: skip
 
-    cfg = apply_overrides(preset("paper"), parse_set(args.set))
-    out = compare("rigid", cfg, events, frames, ds.sensor_size, gt, duration)
+    out = floor_and_trackers(events, frames, ds.sensor_size, gt, duration, args.repeats)
+    if not args.no_rigid:
+        cfg = apply_overrides(preset("paper"), parse_set(args.set))
+        out |= compare("rigid", cfg, events, frames, ds.sensor_size, gt, duration)
     if not args.no_paper_int:
         extra = compare("paper_int", preset("paper"), events, frames, ds.sensor_size, gt, duration)
         out |= {f"paper_int_{k}": v for k, v in extra.items()}
-    d = run(replace(preset("default"), backend="fast"), events, frames, ds.sensor_size, gt, duration)
-    print(
-        f"[default preset, translation, fast] {d['wall_s']:.3f} s, RTF {d['rtf']:.2f}, te_5 {d['te_5']:.4f} px"
-    )
-    out |= {"default_fast_rtf": d["rtf"], "default_fast_te_5": d["te_5"]}
+        agree = extra["same_rows_by_id"] and extra["mean_track_diff_px_by_id"] <= 0.01
+        print(
+            f"[paper preset] open3d and fast: same (id, t) rows {extra['same_rows_by_id']}, mean difference "
+            f"{extra['mean_track_diff_px_by_id']:.3g} px, max {extra['max_track_diff_px_by_id']:.3g} px: "
+            f"{'agree' if agree else 'DIFFER'}"
+        )
+        out["paper_backends_agree"] = bool(agree)
     out |= {"events": int(events.size), "duration_s": duration, "config_set": args.set}
     print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in out.items()}))
     return 0
