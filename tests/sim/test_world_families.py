@@ -163,3 +163,16 @@ def test_the_batch_takes_the_families():
         "random:maze",
         "random:hall",
     ]
+
+
+def test_the_commands_take_the_families(tmp_path):
+    from behaviors.cli import mission_config, parse_args
+    from sim.cli import main as sim_main
+    from sim.world import load_world_spec
+
+    assert mission_config(parse_args(["--world", "random:office"])).world.source == "random:office"
+    out = tmp_path / "maze"
+    args = ["--world", "random:maze", "--seed", "2", "--duration", "0.5", "--camera-size", "32x24"]
+    assert sim_main([*args, "--out", str(out), "--quiet"]) == 0
+    assert load_world_spec(out / "world.yaml") == random_world_spec(2, "maze")  # with its target
+    assert sim_main(["--world", "random:castle", "--out", str(tmp_path / "c"), "--quiet"]) == 2
