@@ -14,7 +14,7 @@ from collections.abc import Callable
 from typing import NamedTuple
 
 from eventbot.errors import quote
-from tracker import discard, registration
+from tracker import binning, discard, registration
 from tracker.config import ConfigError
 from tracker.registration import BatchRegistration, FeatureBank
 
@@ -24,6 +24,8 @@ class Backend(NamedTuple):
     register: Callable  # (event_image, features, half, tracking, icp) -> list[Registration]
     register_bank: Callable  # (event_image, bank, half, tracking, icp) -> BatchRegistration
     discard_arrays: Callable  # tracker.discard.move_and_discard_arrays, or its compiled twin
+    # the binner's image fill: tracker.binning.fill_frames, or its compiled twin
+    fill_frames: Callable = binning.fill_frames
 
 
 def _per_feature(name: str, register: Callable) -> Backend:
@@ -44,7 +46,13 @@ def _numpy() -> Backend:
 def _fast() -> Backend:
     from tracker import fast  # imports numba: only when this backend is chosen
 
-    return Backend("fast", fast.register_fast, fast.register_fast_bank, fast.move_and_discard_compiled)
+    return Backend(
+        "fast",
+        fast.register_fast,
+        fast.register_fast_bank,
+        fast.move_and_discard_compiled,
+        fast.fill_frames_compiled,
+    )
 
 
 LOADERS: dict[str, Callable[[], Backend]] = {"open3d": _open3d, "numpy": _numpy, "fast": _fast}

@@ -26,15 +26,34 @@ def event_image(events: np.ndarray, sensor_size: tuple[int, int]) -> np.ndarray:
     return img
 
 
+def fill_frames(images: np.ndarray, x: np.ndarray, y: np.ndarray, starts: np.ndarray) -> None:
+    """Mark the events of frame j, ``x[starts[j]:starts[j + 1]]`` and ``y[...]``, with 255 in ``images[j]`` (K x H x W
+    uint8, zeros), all frames in one vectorised assignment. :data:`tracker.fast.fill_frames_compiled` is the same loop
+    compiled (one pass, no index arrays), used with the ``fast`` backend."""
+    k, h, w = images.shape
+    a, b = starts[0], starts[-1]
+    flat = (
+        y[a:b].astype(np.intp) * w
+        + x[a:b]
+        + np.repeat(np.arange(k, dtype=np.intp) * (h * w), np.diff(starts))
+    )
+    images.reshape(-1)[flat] = 255
+
+
 class Binner:
     """Streaming binning: feed event chunks of any size, get complete :class:`EventFrame` objects.
 
     In ``duration`` mode a bin is complete once an event at or after its end has arrived (or at :meth:`flush`); bins
-    that would hold no event (a gap in the recording) are skipped."""
+    that would hold no event (a gap in the recording) are skipped.
 
-    def __init__(self, cfg: BinningConfig, sensor_size: tuple[int, int]) -> None:
+    The frames completed by one :meth:`push` are built together: their images are the slices of one K x H x W array
+    (one allocation per push, not per frame), filled in one pass by ``fill`` (:func:`fill_frames`, or its compiled
+    twin); an image is the same as :func:`event_image` of the frame's events."""
+
+    def __init__(self, cfg: BinningConfig, sensor_size: tuple[int, int], fill=fill_frames) -> None:
         self.cfg = cfg
         self.sensor_size = sensor_size
+        self._fill = fill
         self._pending: list[np.ndarray] = []
         self._n_pending = 0
         self._bin_start: float | None = None
@@ -46,6 +65,21 @@ class Binner:
         self._index += 1
         return frame
 
+    def _make_all(self, buf: np.ndarray, starts: list[int], t_start: list[float], t_end: list[float]):
+        """The frames of ``buf[starts[j]:starts[j + 1]]``, from t_start[j] to t_end[j], images filled in one pass."""
+        if not t_start:
+            return []
+        w, h = self.sensor_size
+        images = np.zeros((len(t_start), h, w), dtype=np.uint8)
+        self._fill(images, buf["x"], buf["y"], np.asarray(starts, dtype=np.int64))
+        mid = self.cfg.timestamp == "mid"
+        frames = []
+        for j, (a, b) in enumerate(zip(t_start, t_end)):
+            t = 0.5 * (a + b) if mid else b
+            frames.append(EventFrame(images[j], a, b, t, starts[j + 1] - starts[j], self._index))
+            self._index += 1
+        return frames
+
     def push(self, events: np.ndarray) -> list[EventFrame]:
         if events.size == 0:
             return []
@@ -54,29 +88,31 @@ class Binner:
         if self.cfg.mode == "count" and self._n_pending < self.cfg.events_per_bin:
             return []
         buf = np.concatenate(self._pending) if len(self._pending) > 1 else self._pending[0]
-        frames = []
+        t = buf["t"]
         if self.cfg.mode == "count":
             n = self.cfg.events_per_bin
             k = buf.size // n
-            for i in range(k):
-                ev = buf[i * n : (i + 1) * n]
-                frames.append(self._make(ev, float(ev["t"][0]), float(ev["t"][-1])))
+            starts = list(range(0, k * n + 1, n))
+            frames = self._make_all(buf, starts, t[0 : k * n : n].tolist(), t[n - 1 : k * n : n].tolist())
             rest = buf[k * n :]
         else:
             if self._bin_start is None:
-                self._bin_start = float(buf["t"][0])
+                self._bin_start = float(t[0])
             d = self.cfg.duration
-            t = buf["t"]
             i0 = 0
+            starts, t_start, t_end = [0], [], []
             while t[-1] >= self._bin_start + d:
                 if t[i0] >= self._bin_start + d:  # a gap in the events: skip the empty bins, emit none
                     self._bin_start += np.floor((t[i0] - self._bin_start) / d) * d
                     continue
                 end = self._bin_start + d
                 i1 = int(np.searchsorted(t, end, side="left"))
-                frames.append(self._make(buf[i0:i1], self._bin_start, end))
+                starts.append(i1)
+                t_start.append(self._bin_start)
+                t_end.append(end)
                 self._bin_start = end
                 i0 = i1
+            frames = self._make_all(buf, starts, t_start, t_end)
             rest = buf[i0:]
         self._pending = [rest] if rest.size else []
         self._n_pending = rest.size

@@ -444,5 +444,14 @@ def icp_fast(source: np.ndarray, target: np.ndarray, cfg: IcpConfig):
     return T, float(fitness), float(rmse), bool(r00 * r11 - r01 * r10 < 0)
 
 
+@njit(cache=True)
+def fill_frames_compiled(images, x, y, starts):
+    """:func:`tracker.binning.fill_frames` compiled: one pass over the events, no index arrays."""
+    for j in range(len(starts) - 1):
+        img = images[j]
+        for i in range(starts[j], starts[j + 1]):
+            img[y[i], x[i]] = 255
+
+
 # §3.4 (tracker.discard), the same function compiled: ~10 us per event frame instead of ~80 us in numpy (60 features)
 move_and_discard_compiled = njit(cache=True)(move_and_discard_arrays)

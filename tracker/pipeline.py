@@ -117,8 +117,8 @@ class Tracker:
         self.config = config
         self.sensor_size = sensor_size
         self.frames = frames
-        self.binner = Binner(config.binning, sensor_size)
         self.backend = load_backend(config.backend)
+        self.binner = Binner(config.binning, sensor_size, self.backend.fill_frames)
         self.bank = FeatureBank()  # the live features, as arrays
         self.stats = TrackerStats()
         self._next_id = 0
