@@ -161,14 +161,18 @@ class InitConfig:
     period: float = 0.01  # s between candidate event frames
     tau: float = 0.01  # s, decay of the time surface
     blur_sigma: float = 0.0  # px, Gaussian blur of the built image (0: none; measured worse on shapes_6dof)
-    # model points of a feature: "events", the pixels that fired in the window (thin, where the edge is), or
-    # "edges", Canny edges of the built image as for intensity frames (two contours around each line of events)
-    model: Literal["events", "edges"] = "events"
+    # model points of a feature: "centre_line", the pixels that fired in the window moved onto the centre line of
+    # their band of events and on to the frame time (sub-pixel; tracker.event_frames.centre_line_points), "events",
+    # the pixels that fired in the window as they are, or "edges", Canny edges of the built image as for intensity
+    # frames (two contours around each line of events)
+    model: Literal["centre_line", "events", "edges"] = "centre_line"
     # corners: "shi_tomasi", Shi-Tomasi corners of the built image as they come (§3.2); "lines", each refined to the
     # crossing of two straight arms fitted to the events around it (position against event time), and dropped
     # without two arms (tracker.event_frames.refine_corner_lines; measured better on the synthetic sequences)
     corners: Literal["shi_tomasi", "lines"] = "lines"
-    # "lines": where between the arms' mean event time (0) and the frame time (1) the two lines are crossed
+    # how far corners ("lines") and model points ("centre_line") are moved on from their events' mean time along
+    # the fitted normal speed: 0 not at all, 1 by the whole fitted speed, which the window's ends inflate about
+    # twofold, so 0.5 brings them to the frame time (an analytic moving corner, tests/tracker/test_event_init.py)
     corner_extrapolation: float = 0.5
 
     def __post_init__(self) -> None:
@@ -185,8 +189,10 @@ class InitConfig:
         for key in ("window", "period", "tau"):
             if not getattr(self, key) >= MIN_BIN_DURATION:
                 raise ConfigError(f"init.{key} must be >= {MIN_BIN_DURATION:g} s, got {getattr(self, key)}")
-        if self.model not in ("events", "edges"):
-            raise ConfigError(f"init.model must be 'events' or 'edges', got {quote(self.model)}")
+        if self.model not in ("centre_line", "events", "edges"):
+            raise ConfigError(
+                f"init.model must be 'centre_line', 'events' or 'edges', got {quote(self.model)}"
+            )
         if self.window_events < 0:
             raise ConfigError(f"init.window_events must be >= 0, got {self.window_events}")
         if not self.blur_sigma >= 0:

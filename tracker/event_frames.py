@@ -90,6 +90,71 @@ def pixel_events(
     return pts, cnt[nz].astype(np.float64), tsum[nz] / cnt[nz]
 
 
+def centre_line_points(
+    events: np.ndarray,
+    sensor_size: tuple[int, int],
+    t_frame: float,
+    extrapolation: float = 0.5,
+    where: np.ndarray | None = None,
+) -> np.ndarray:
+    """Model points from the events (``init.model: centre_line``): each pixel that fired, moved across its band of
+    events onto the band's centre line and on along the band's normal to the frame time (N x 2, sub-pixel x y).
+
+    A moving edge fires a band of pixels one or two pixels wide, jagged, and behind the edge by half the window. Over
+    the 5 x 5 pixels around each fired pixel (weighted by their events): the normal ``n`` is the direction of least
+    spread, the pixel moves by ``n . (mean - p)`` onto the centre line, and by ``extrapolation * s * (t_frame -
+    mean time)`` along ``n``, ``s`` the normal speed fitted to the pixels' positions against their mean event times
+    (the same half speed as :func:`refine_corner_lines`: the window's ends inflate the fit), at most LINE_MAX_SHIFT
+    px. A pixel with fewer than three fired neighbours stays where it is. ``where`` (H x W bool): only the fired
+    pixels there (the patches of the corners) are computed and returned."""
+    w, h = sensor_size
+    idx = events["y"].astype(np.int64) * w + events["x"]
+    cnt = np.bincount(idx, minlength=w * h).astype(np.float64)
+    tsum = np.bincount(
+        idx, events["t"] - t_frame, minlength=w * h
+    )  # times relative to the frame: well scaled
+    fired = cnt > 0
+    tm = np.divide(tsum, cnt, out=np.zeros(w * h), where=fired)
+    cnt, tm = cnt.reshape(h, w), tm.reshape(h, w)
+    ys, xs = np.nonzero(fired.reshape(h, w) if where is None else fired.reshape(h, w) & where)
+    if not len(xs):
+        return np.zeros((0, 2))
+    m = {k: np.zeros(len(xs)) for k in ("w", "x", "y", "xx", "yy", "xy", "t", "tt", "xt", "yt", "n")}
+    for dy in range(-2, 3):  # moments of the 5 x 5 neighbourhood about each pixel (none beyond the image)
+        qy = ys + dy
+        in_y = (qy >= 0) & (qy < h)
+        qy = np.clip(qy, 0, h - 1)
+        for dx in range(-2, 3):
+            qx = xs + dx
+            inside = in_y & (qx >= 0) & (qx < w)
+            qx = np.clip(qx, 0, w - 1)
+            c = np.where(inside, cnt[qy, qx], 0.0)
+            t = tm[qy, qx]
+            ct = c * t
+            m["w"] += c
+            m["n"] += c > 0
+            m["x"] += c * dx
+            m["y"] += c * dy
+            m["xx"] += c * (dx * dx)
+            m["yy"] += c * (dy * dy)
+            m["xy"] += c * (dx * dy)
+            m["t"] += ct
+            m["tt"] += ct * t
+            m["xt"] += ct * dx
+            m["yt"] += ct * dy
+    wsum = m["w"]
+    mx, my, mt = m["x"] / wsum, m["y"] / wsum, m["t"] / wsum
+    cxx, cyy, cxy = m["xx"] / wsum - mx * mx, m["yy"] / wsum - my * my, m["xy"] / wsum - mx * my
+    theta = 0.5 * np.arctan2(2 * cxy, cxx - cyy)  # direction of the larger eigenvector of the spread
+    nx, ny = -np.sin(theta), np.cos(theta)  # the normal: the smaller one
+    var_t = m["tt"] / wsum - mt * mt
+    cov_nt = nx * (m["xt"] / wsum - mx * mt) + ny * (m["yt"] / wsum - my * mt)
+    speed = np.where(var_t > 1e-18, cov_nt / np.maximum(var_t, 1e-18), 0.0)  # px/s along n
+    shift = np.clip(extrapolation * speed * (0.0 - mt), -LINE_MAX_SHIFT, LINE_MAX_SHIFT)
+    along = np.where(m["n"] >= 3, nx * mx + ny * my + shift, 0.0)
+    return np.column_stack([xs + along * nx, ys + along * ny])
+
+
 def _arm_directions(rel: np.ndarray, weight: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """The two strongest directions (unit vectors) of the pixels around a corner, from a weighted histogram of their
     angles (10 degree bins, smoothed), at least LINE_MIN_ANGLE apart; None when the second is weak (< 0.3 of the
@@ -147,13 +212,16 @@ def refine_corner_lines(
             along = rel @ d
             perp = np.abs(rel[:, 0] * d[1] - rel[:, 1] * d[0])
             sel = (along > 0.5 * LINE_INNER) & (along <= LINE_RADIUS) & (perp <= LINE_TOLERANCE)
-            if sel.sum() < LINE_MIN_PIXELS:  # first pass: an arm too sparse to tell, the corner as it was found
+            if (
+                sel.sum() < LINE_MIN_PIXELS
+            ):  # first pass: an arm too sparse to tell, the corner as it was found
                 return c0.copy() if it == 0 else None
             p, w, t = pts[sel], counts[sel], times[sel]
             mean = (p * w[:, None]).sum(0) / w.sum()
             q = p - mean
-            _, vecs = np.linalg.eigh((q * w[:, None]).T @ q)
-            n, d_new = vecs[:, 0], vecs[:, 1]
+            cxx, cyy, cxy = (w * q[:, 0] ** 2).sum(), (w * q[:, 1] ** 2).sum(), (w * q[:, 0] * q[:, 1]).sum()
+            theta = 0.5 * np.arctan2(2 * cxy, cxx - cyy)  # the line's direction: the larger spread
+            d_new, n = np.array([np.cos(theta), np.sin(theta)]), np.array([-np.sin(theta), np.cos(theta)])
             dirs[k] = d_new if d_new @ d >= 0 else -d_new
             off = float(n @ mean)
             tau = t - t_frame
@@ -234,9 +302,23 @@ class EventBuiltFrame:
         if self.cfg.corners == "lines":
             corners = self._refine(corners)
         fired = (event_count_image(self.window(), self.sensor_size) > 0).astype(np.uint8)
+        if self.cfg.model == "centre_line":
+            where = np.zeros(fired.shape, bool)
+            for c in corners:
+                cx, cy = int(round(c[0])), int(round(c[1]))
+                where[
+                    max(cy - cfg.half, 0) : cy + cfg.half + 1, max(cx - cfg.half, 0) : cx + cfg.half + 1
+                ] = True
+            pts = centre_line_points(
+                self.window(), self.sensor_size, self.t, self.cfg.corner_extrapolation, where
+            )
         keep, models = [], []
         for i, c in enumerate(corners):
-            m = patch_points(fired, c, cfg.half)
+            if self.cfg.model == "centre_line":
+                lim = cfg.half + 0.5  # the patch of patch_points, to sub-pixel positions
+                m = pts[(np.abs(pts[:, 0] - round(c[0])) <= lim) & (np.abs(pts[:, 1] - round(c[1])) <= lim)]
+            else:
+                m = patch_points(fired, c, cfg.half)
             if len(m) >= cfg.min_model_points:
                 keep.append(i)
                 models.append(m)
@@ -273,6 +355,7 @@ def event_frames(events: np.ndarray, sensor_size: tuple[int, int], cfg: InitConf
 __all__ = [
     "EventBuiltFrame",
     "accumulate_image",
+    "centre_line_points",
     "event_count_image",
     "event_frames",
     "pixel_events",

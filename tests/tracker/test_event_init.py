@@ -15,6 +15,7 @@ from tracker.errors import TrackerError
 from tracker.event_frames import (
     EventBuiltFrame,
     accumulate_image,
+    centre_line_points,
     event_frames,
     pixel_events,
     refine_corner_lines,
@@ -65,6 +66,9 @@ def test_init_config_is_checked():
         InitConfig(corner_extrapolation=1.5)
     assert build_config(None, None, {"init.source": "events"}).init.source == "events"
     assert InitConfig().corners == "lines" and InitConfig().corner_extrapolation == 0.5
+    assert InitConfig().model == "centre_line"
+    with pytest.raises(ConfigError, match="init.model"):
+        InitConfig(model="thin")
     assert preset("default").init.source == "aps"  # unchanged default: the paper's APS initialisation
 
 
@@ -93,6 +97,31 @@ def test_a_corner_of_events_is_refined_to_where_its_two_arms_cross():
     # moved on along their normals (half the fitted speed, which the window's ends inflate), at the frame time
     moved = refine_corner_lines(start, pts, counts, times, 0.02, extrapolation=0.5)
     assert np.hypot(*(moved - vertex(0.02))) < 0.15
+
+
+def test_centre_line_model_points_lie_on_the_edges_at_the_frame_time():
+    ev, vertex = _moving_corner()
+    arms = [np.array([np.cos(a), np.sin(a)]) for a in np.deg2rad([20.0, 90.0])]
+
+    def off_edges(points, t):  # px from the nearer arm of the corner at time t, 3..9 px along it
+        rel = points - vertex(t)
+        dist = np.array([np.abs(rel[:, 0] * d[1] - rel[:, 1] * d[0]) for d in arms])
+        along = np.array([rel @ d for d in arms])
+        k = dist.argmin(axis=0)
+        sel = (along[k, np.arange(len(rel))] > 3) & (along[k, np.arange(len(rel))] < 9)
+        return dist.min(axis=0)[sel]
+
+    pixels = pixel_events(ev, (64, 48))[0]
+    assert off_edges(pixels, 0.02).mean() > 0.6  # the band of fired pixels: jagged and behind the edges
+    centre = centre_line_points(ev, (64, 48), 0.02, extrapolation=0.0)
+    assert len(centre) == len(pixels) and off_edges(centre, 0.01).mean() < 0.1  # the centre line: mean time
+    moved = centre_line_points(ev, (64, 48), 0.02, extrapolation=0.5)
+    d = off_edges(moved, 0.02)
+    assert len(d) > 20 and d.mean() < 0.2 and d.max() < 0.3
+    where = np.zeros((48, 64), bool)
+    where[:30, :40] = True
+    part = centre_line_points(ev, (64, 48), 0.02, extrapolation=0.5, where=where)
+    assert 0 < len(part) < len(moved) and np.all(np.isin(part, moved).all(axis=1))
 
 
 def test_only_corners_with_two_arms_are_kept_and_sparse_ones_are_left_as_found():
