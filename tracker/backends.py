@@ -24,6 +24,9 @@ class Backend(NamedTuple):
     register: Callable  # (event_image, features, half, tracking, icp) -> list[Registration]
     register_bank: Callable  # (event_image, bank, half, tracking, icp) -> BatchRegistration
     discard_arrays: Callable  # tracker.discard.move_and_discard_arrays, or its compiled twin
+    # (event_image, bank, half, tracking, icp, sensor_size) -> tracker.discard.Discarded: registration and the
+    # §3.4 rule of one event frame, applied to the bank (register_bank then discard.move_and_discard, or one call)
+    register_and_discard: Callable
     # the binner's image fill: tracker.binning.fill_frames, or its compiled twin
     fill_frames: Callable = binning.fill_frames
 
@@ -32,7 +35,17 @@ def _per_feature(name: str, register: Callable) -> Backend:
     def register_bank(event_image, bank: FeatureBank, half, tracking, icp) -> BatchRegistration:
         return registration.register_bank_per_feature(event_image, bank, half, tracking, icp, register)
 
-    return Backend(name, register, register_bank, discard.move_and_discard_arrays)
+    return Backend(
+        name, register, register_bank, discard.move_and_discard_arrays, _then_discard(register_bank)
+    )
+
+
+def _then_discard(register_bank: Callable, arrays: Callable = discard.move_and_discard_arrays) -> Callable:
+    def register_and_discard(event_image, bank: FeatureBank, half, tracking, icp, sensor_size):
+        reg = register_bank(event_image, bank, half, tracking, icp)
+        return discard.move_and_discard(reg, bank, tracking, half, sensor_size, arrays)
+
+    return register_and_discard
 
 
 def _open3d() -> Backend:
@@ -51,6 +64,7 @@ def _fast() -> Backend:
         fast.register_fast,
         fast.register_fast_bank,
         fast.move_and_discard_compiled,
+        fast.register_and_discard_fast,
         fast.fill_frames_compiled,
     )
 

@@ -80,19 +80,28 @@ def move_and_discard(
 ) -> Discarded:
     """Apply one event frame's registrations to ``bank`` and drop the discarded features (§3.4). The bank's arrays are
     replaced, never changed in place. ``arrays`` is :func:`move_and_discard_arrays` or its compiled twin."""
-    w, h = sensor_size
-    c, a, st, keep, n_data, n_step, n_border = arrays(
+    out = arrays(
         np.ascontiguousarray(reg.T, dtype=np.float64),
         np.ascontiguousarray(reg.ok, dtype=np.bool_),
         bank.centers,
         bank.A,
         bank.starved,
-        float(border_distance(tracking, half)),
-        float(w),
-        float(h),
-        float(tracking.max_step),
-        int(tracking.max_starved_frames),
+        *rule_args(tracking, half, sensor_size),
     )
+    return apply_discard(bank, out)
+
+
+def rule_args(tracking: TrackingConfig, half: int, sensor_size: tuple[int, int]) -> tuple:
+    """The scalar arguments of :func:`move_and_discard_arrays`: (m, w, h, max_step, max_starved)."""
+    w, h = sensor_size
+    m = float(border_distance(tracking, half))
+    return m, float(w), float(h), float(tracking.max_step), int(tracking.max_starved_frames)
+
+
+def apply_discard(bank: FeatureBank, out: tuple) -> Discarded:
+    """Write what :func:`move_and_discard_arrays` returned (``out``) into ``bank``: moved corners and transforms,
+    starved counts, and only the features kept."""
+    c, a, st, keep, n_data, n_step, n_border = out
     bank.centers, bank.A, bank.starved = c, a, st
     dropped = Discarded(int(n_data), int(n_step), int(n_border))
     if any(dropped):

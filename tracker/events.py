@@ -43,6 +43,21 @@ def make_events(x, y, t, p, *, sort: bool = False) -> np.ndarray:
     return ev
 
 
+def _valid_fast(events: np.ndarray, sensor_size: tuple[int, int] | None) -> bool:
+    """True when every check of :func:`validate_events` passes, with reductions and one comparison of the times (no
+    index arrays); False sends it through the checks that name the first offending event. Times sorted with ``>=``
+    everywhere (False for NaN) between finite ends are all finite."""
+    t, p = events["t"], events["p"]
+    if not (np.isfinite(t[0]) and np.isfinite(t[-1]) and bool(np.all(t[1:] >= t[:-1]))):
+        return False
+    if p.min() < -1 or p.max() > 1 or bool(np.any(p == 0)):
+        return False
+    if sensor_size is not None:
+        w, h = sensor_size
+        return bool(events["x"].max() < w and events["y"].max() < h)
+    return True
+
+
 def validate_events(
     events: np.ndarray, sensor_size: tuple[int, int] | None = None, *, where: str = "events"
 ) -> np.ndarray:
@@ -56,6 +71,8 @@ def validate_events(
     if events.ndim != 1:
         raise EventFormatError(f"{where}: expected a 1-D event array, got shape {events.shape}")
     if events.size == 0:
+        return events
+    if _valid_fast(events, sensor_size):
         return events
     t = events["t"]
     if not np.all(np.isfinite(t)):

@@ -23,11 +23,13 @@ iteration keeps every correspondence the next update would be the identity, so t
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from numba import njit
 
 from tracker.config import IcpConfig, TrackingConfig
-from tracker.discard import move_and_discard_arrays
+from tracker.discard import Discarded, apply_discard, move_and_discard_arrays, rule_args
 from tracker.registration import (
     COLLINEAR_VAR,
     BatchRegistration,
@@ -388,12 +390,25 @@ def register_fast_bank(
         return BatchRegistration(
             np.zeros((0, 3, 3)), np.zeros(0, np.int64), np.zeros(0, bool), np.zeros(0), np.zeros(0)
         )
-    rf = tracking.max_model_distance + _EPS
+    *params, radius = _params(half, tracking, icp)
     out = _register(
         np.ascontiguousarray(event_image, dtype=np.uint8),
         np.ascontiguousarray(bank.centers),
         np.ascontiguousarray(bank.A),
         bank.slots,
+        *params,
+        _index(bank, radius),
+        1.0 / CELL,
+    )
+    return BatchRegistration(*out[:5])
+
+
+@lru_cache(maxsize=16)
+def _params(half: int, tracking: TrackingConfig, icp: IcpConfig) -> tuple:
+    """The scalar arguments of :func:`_register` from ``half`` to ``min_data``, then the grids' search radius
+    (configs are frozen: computed once per configuration)."""
+    rf = tracking.max_model_distance + _EPS
+    return (
         int(half),
         rf * rf,
         float(icp.max_correspondence_distance) ** 2,
@@ -402,10 +417,8 @@ def register_fast_bank(
         float(icp.relative_rmse),
         icp.transform == "translation",
         int(tracking.min_data_points),
-        _index(bank, _radius(tracking, icp)),
-        1.0 / CELL,
+        _radius(tracking, icp),  # not an argument of _register: the search radius of the grids
     )
-    return BatchRegistration(*out[:5])
 
 
 def register_fast(
@@ -455,3 +468,54 @@ def fill_frames_compiled(images, x, y, starts):
 
 # §3.4 (tracker.discard), the same function compiled: ~10 us per event frame instead of ~80 us in numpy (60 features)
 move_and_discard_compiled = njit(cache=True)(move_and_discard_arrays)
+
+
+@njit(cache=True)
+def _register_discard(image, centers, A, slots, starved, half, rf2, rc2, max_iter, rel_fit, rel_rmse, translation,
+                      min_data, grid, inv_cell, m, w, h, max_step, max_starved):  # fmt: skip
+    """:func:`_register` then the §3.4 rule (:data:`move_and_discard_compiled`) on its result, in one call."""
+    T, n_data, ok, fit, rmse, n_iter = _register(
+        image,
+        centers,
+        A,
+        slots,
+        half,
+        rf2,
+        rc2,
+        max_iter,
+        rel_fit,
+        rel_rmse,
+        translation,
+        min_data,
+        grid,
+        inv_cell,
+    )
+    return move_and_discard_compiled(T, ok, centers, A, starved, m, w, h, max_step, max_starved)
+
+
+def register_and_discard_fast(
+    event_image: np.ndarray,
+    bank: FeatureBank,
+    half: int,
+    tracking: TrackingConfig,
+    icp: IcpConfig,
+    sensor_size: tuple[int, int],
+) -> Discarded:
+    """:func:`register_fast_bank` and :func:`tracker.discard.move_and_discard` of one event frame in one compiled
+    call (one dispatch per event frame instead of two, and no intermediate :class:`BatchRegistration`); the same
+    numbers."""
+    if len(bank) == 0:
+        return Discarded(0, 0, 0)
+    *params, radius = _params(half, tracking, icp)
+    out = _register_discard(
+        np.ascontiguousarray(event_image, dtype=np.uint8),
+        np.ascontiguousarray(bank.centers),
+        np.ascontiguousarray(bank.A),
+        bank.slots,
+        bank.starved,
+        *params,
+        _index(bank, radius),
+        1.0 / CELL,
+        *rule_args(tracking, half, sensor_size),
+    )
+    return apply_discard(bank, out)

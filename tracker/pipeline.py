@@ -17,7 +17,6 @@ from tracker.backends import load_backend
 from tracker.binning import Binner, EventFrame
 from tracker.config import TrackerConfig
 from tracker.detection import detect_features
-from tracker.discard import move_and_discard
 from tracker.errors import TrackerError
 from tracker.events import EventFormatError, validate_events
 from tracker.registration import Feature, FeatureBank
@@ -247,15 +246,15 @@ class Tracker:
         self.stats.event_frames += 1
         t0 = time.perf_counter()
         bank = self.bank
-        reg = self.backend.register_bank(ef.image, bank, cfg.detection.half, cfg.tracking, cfg.icp)
-        self.stats.seconds["registration"] += time.perf_counter() - t0
-        # §3.4: discard features without enough data points, moved too far, or too close to the border; the others
-        # move with their registration (the identity where it failed)
-        gone = move_and_discard(
-            reg, bank, cfg.tracking, cfg.detection.half, self.sensor_size, self.backend.discard_arrays
+        # registration, then §3.4: discard features without enough data points, moved too far, or too close to the
+        # border; the others move with their registration (the identity where it failed)
+        gone = self.backend.register_and_discard(
+            ef.image, bank, cfg.detection.half, cfg.tracking, cfg.icp, self.sensor_size
         )
-        for reason, n in gone._asdict().items():
-            self.stats.dropped[reason] += n
+        self.stats.seconds["registration"] += time.perf_counter() - t0
+        if any(gone):
+            for reason, n in zip(gone._fields, gone):
+                self.stats.dropped[reason] += n
         self._emit(ef.t, bank.ids, bank.centers)
         self._live.append((ef.t, len(bank)))
         if self._need_init:
