@@ -174,10 +174,15 @@ class InitConfig:
     # the fitted normal speed: 0 not at all, 1 by the whole fitted speed, which the window's ends inflate about
     # twofold, so 0.5 brings them to the frame time (an analytic moving corner, tests/tracker/test_event_init.py)
     corner_extrapolation: float = 0.5
+    # "lines": Shi-Tomasi is asked for this many times detection.max_corners, and the strongest max_corners that
+    # have two arms are kept (1: only the max_corners strongest are tried)
+    corner_candidates: int = 2
 
     def __post_init__(self) -> None:
         if self.corners not in ("shi_tomasi", "lines"):
             raise ConfigError(f"init.corners must be 'shi_tomasi' or 'lines', got {quote(self.corners)}")
+        if self.corner_candidates < 1:
+            raise ConfigError(f"init.corner_candidates must be >= 1, got {self.corner_candidates}")
         if not 0 <= self.corner_extrapolation <= 1:
             raise ConfigError(f"init.corner_extrapolation must be in [0, 1], got {self.corner_extrapolation}")
         if self.source not in ("aps", "events"):

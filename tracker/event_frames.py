@@ -22,7 +22,7 @@ gives two contours, one each side. Frames are built lazily, when the tracker loa
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -298,9 +298,13 @@ class EventBuiltFrame:
                     models.append(m)
             return Detection(corners[keep].reshape(-1, 2), models, det.edges, det.all_corners, det.gray)
         gray = to_gray(image)
-        corners = detect_corners(gray, cfg, cfg.half + 1 + border_margin)
-        if self.cfg.corners == "lines":
-            corners = self._refine(corners)
+        if self.cfg.corners == "lines":  # candidates beyond max_corners stand in for the corners dropped
+            more = replace(cfg, max_corners=cfg.max_corners * self.cfg.corner_candidates)
+            corners = self._refine(detect_corners(gray, more, cfg.half + 1 + border_margin))[
+                : cfg.max_corners
+            ]
+        else:
+            corners = detect_corners(gray, cfg, cfg.half + 1 + border_margin)
         fired = (event_count_image(self.window(), self.sensor_size) > 0).astype(np.uint8)
         if self.cfg.model == "centre_line":
             where = np.zeros(fired.shape, bool)

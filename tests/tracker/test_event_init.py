@@ -66,7 +66,9 @@ def test_init_config_is_checked():
         InitConfig(corner_extrapolation=1.5)
     assert build_config(None, None, {"init.source": "events"}).init.source == "events"
     assert InitConfig().corners == "lines" and InitConfig().corner_extrapolation == 0.5
-    assert InitConfig().model == "centre_line"
+    assert InitConfig().model == "centre_line" and InitConfig().corner_candidates == 2
+    with pytest.raises(ConfigError, match="init.corner_candidates"):
+        InitConfig(corner_candidates=0)
     with pytest.raises(ConfigError, match="init.model"):
         InitConfig(model="thin")
     assert preset("default").init.source == "aps"  # unchanged default: the paper's APS initialisation
@@ -147,6 +149,16 @@ def test_line_corners_sit_nearer_the_true_corners_than_shi_tomasi(rects_40_20):
         assert len(corners) >= 8 and np.all(d < 3)
         err[mode] = d.mean()
     assert err["lines"] < 0.35 and err["lines"] < err["shi_tomasi"] - 0.05
+
+
+def test_more_shi_tomasi_candidates_stand_in_for_the_corners_without_two_arms(rects_40_20):
+    ev, _, _ = rects_40_20
+    det = replace(preset("default").detection, max_corners=8)
+    found = {}
+    for cand in (1, 2):
+        frame = EventBuiltFrame(0.2, ev, (240, 180), InitConfig(source="events", corner_candidates=cand))
+        found[cand] = len(frame.detect(frame.load(), det).corners)
+    assert found[1] < 8 and found[2] == 8  # never more than detection.max_corners
 
 
 def _frameless(rects):
