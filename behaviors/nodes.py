@@ -201,6 +201,7 @@ class DetectAruco(_Node):
         self.max_frames = 24  # the first half kept, the second half a rolling window of the latest
         self.n_target_frames = 0
         self.n_images = 0
+        self.others: dict[int, int] = {}  # detections of other ids (distractors), never observations
         self.detector = None
         self.detector_factory = None
         self.slam = None
@@ -220,6 +221,9 @@ class DetectAruco(_Node):
                 self.detector = self.detector_factory(img)
             dets = self.detector.detect(_gray(img.rgb), t=img.stamp)
             mine = [d for d in dets if int(d.id) == self.target_id]
+            for d in dets:
+                if int(d.id) != self.target_id:
+                    self.others[int(d.id)] = self.others.get(int(d.id), 0) + 1
             if mine:
                 self._keep_frame(img, dets)
             self._pending.extend((img, det) for det in mine)

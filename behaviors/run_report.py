@@ -80,9 +80,10 @@ def summarise(session, wall: float, cpu: float) -> dict:
     )
     s["faults"] = {"profile": cfg.faults.profile, **getattr(session.backend, "fault_summary", dict)()}
     guard = next((b for b in session.root.iterate() if b.name == "Sensors_Fresh?"), None)
-    s["stale_pauses"] = (
-        guard.pauses if guard is not None else 0
-    )  # the task stopped for stale lidar / odometry
+    # the task stopped for stale lidar / odometry
+    s["stale_pauses"] = guard.pauses if guard is not None else 0
+    # ids other than the target's that the detector read (distractors of its dictionary): ignored
+    s["other_marker_detections"] = {str(k): v for k, v in sorted(session.tree.detect.others.items())}
     return s
 
 

@@ -77,6 +77,7 @@ def test_a_distractor_facing_the_early_path_is_never_approached(tmp_path):
         r = s.results()
         assert r["success"], r["reason"]
         assert r["marker_position_error_m"] < 0.05
+        assert r["other_marker_detections"]["3"] > 0  # read, and ignored
         # every observation the estimate took is of the target, none of a distractor
         obs = np.array([o.position for o in s.tree.detect.estimator.observations])
         assert len(obs) and np.linalg.norm(obs - T_target[:3, 3], axis=1).max() < 0.15
