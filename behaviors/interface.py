@@ -50,7 +50,9 @@ class EventSource(Protocol):
 @runtime_checkable
 class RobotBackend(Protocol):
     """What a :class:`~behaviors.session.MissionSession` drives: the simulator (``SimBackend``) or a ROS 2 robot
-    (``behaviors.ros.robot.RosBackend``). Readings come out of :meth:`advance`, split by type."""
+    (``behaviors.ros.robot.RosBackend``). Readings come out of :meth:`advance`, split by type. A simulator may
+    also name its world's target marker (``target_marker``, one of ``markers``; the others are distractors),
+    which :func:`behaviors.session.resolve_target` prefers when the config names none."""
 
     markers: list  # ground-truth markers (simulation); empty on a robot: the target comes from the config
     bounds: tuple[float, float, float, float]  # (xmin, ymin, xmax, ymax) of the area to map, odometry frame
