@@ -3,8 +3,8 @@
 Nodes are keyframe poses (x, y, yaw) in the map frame; edges are relative poses measured between two keyframes
 (``BetweenFactorPose2``: the pose of j in the frame of i) with an information matrix in the body frame of j, the
 tangent space GTSAM's ``Pose2`` error lives in. The first node is held by a tight prior (the map frame is where
-the first keyframe is). Loop-closure edges get a Cauchy kernel, so one wrong closure pulls less than it would as
-a plain Gaussian.
+the first keyframe is). Loop-closure edges can get a Cauchy kernel (``robust_scale`` > 0), so that one wrong
+closure pulls less than it would as a plain Gaussian.
 """
 
 from __future__ import annotations
@@ -27,9 +27,9 @@ def _gtsam():
 class PoseGraph:
     """Keyframe poses and the relative-pose constraints between them."""
 
-    def __init__(self, anchor_sigma: float = 1e-4, robust_scale: float = 1.0):
+    def __init__(self, anchor_sigma: float = 1e-4, robust_scale: float = 0.0):
         """``anchor_sigma``: standard deviation (m, rad) of the prior on the first node; ``robust_scale``: the
-        Cauchy kernel's scale on loop edges, in standard deviations of their noise."""
+        Cauchy kernel's scale on loop edges, in standard deviations of their noise (0: no kernel)."""
         self.anchor_sigma = float(anchor_sigma)
         self.robust_scale = float(robust_scale)
         self.n_nodes = 0
@@ -62,10 +62,12 @@ class PoseGraph:
         graph.add(
             gtsam.PriorFactorPose2(0, gtsam.Pose2(0.0, 0.0, 0.0), gtsam.noiseModel.Diagonal.Sigmas(sig))
         )
-        kernel = gtsam.noiseModel.mEstimator.Cauchy.Create(self.robust_scale)
+        kernel = (
+            gtsam.noiseModel.mEstimator.Cauchy.Create(self.robust_scale) if self.robust_scale > 0 else None
+        )
         for i, j, rel, info, loop in self.edges:
             noise = gtsam.noiseModel.Gaussian.Information(info)
-            if loop:
+            if loop and kernel is not None:
                 noise = gtsam.noiseModel.Robust.Create(kernel, noise)
             graph.add(gtsam.BetweenFactorPose2(i, j, gtsam.Pose2(*rel), noise))
         return graph

@@ -139,14 +139,15 @@ def _point_to_line_step(
     normals: np.ndarray,
     prior: tuple[float, np.ndarray] | None = None,
     degeneracy_threshold: float = 0.0,
+    remap: bool = True,
 ) -> tuple[np.ndarray, np.ndarray, Degeneracy | None]:
     """Linearised least squares for (dx, dy, dtheta) minimising sum (n . (R p + t - q))^2; returns the step (3 x 3),
     the scan's J^T J and, with ``degeneracy_threshold`` > 0, its degeneracy.
 
     With ``prior`` = (weight, e): plus weight * |delta + e|^2, a pull of the pose towards a prediction that lies
     at -e from the current estimate (coordinates centred on the robot, so delta is the pose change itself).
-    With ``degeneracy_threshold`` > 0 the step along the directions the scan does not constrain is the prior's
-    (the prediction's), whatever the weight."""
+    With ``degeneracy_threshold`` > 0 and ``remap`` the step along the directions the scan does not constrain is
+    the prior's (the prediction's), whatever the weight."""
     H_scan, g = point_to_line_system(src, dst, normals)
     H = H_scan + 1e-9 * np.eye(3)
     e = np.zeros(3) if prior is None else np.asarray(prior[1], dtype=np.float64)
@@ -157,7 +158,7 @@ def _point_to_line_step(
     deg = None
     if degeneracy_threshold > 0:
         deg = degeneracy(H_scan, degeneracy_threshold, float(np.sqrt(np.mean(np.sum(src**2, axis=1)))))
-        if deg.degenerate.any():
+        if remap and deg.degenerate.any():
             delta = _remap_degenerate(delta, e, deg)
     dx, dy, th = delta
     c, s = np.cos(th), np.sin(th)
@@ -193,6 +194,7 @@ def icp_2d(
     target_normals: np.ndarray | None = None,
     prior_weight: float = 0.0,
     degeneracy_threshold: float = 0.0,
+    remap_degenerate: bool = True,
 ) -> IcpResult:
     """ICP of N x 2 ``source`` onto ``target``; the gate shrinks from max to min correspondence.
 
@@ -201,7 +203,8 @@ def icp_2d(
     near ``init`` where the scan does not constrain it (a corridor along its axis): the weight is
     (lidar noise / prior standard deviation)^2 per unit of the summed squared residuals.
     ``degeneracy_threshold`` > 0 (point-to-line only): the directions with fewer point-equivalents of
-    information than that (see :class:`Degeneracy`) are taken from ``init`` alone (solution remapping)."""
+    information than that (see :class:`Degeneracy`) are found (``IcpResult.degeneracy``) and, with
+    ``remap_degenerate``, taken from ``init`` alone (solution remapping)."""
     T = np.eye(3) if init is None else np.asarray(init, dtype=np.float64).copy()
     T0 = T.copy()
     src = np.asarray(source, dtype=np.float64)
@@ -227,7 +230,7 @@ def icp_2d(
             if (prior_weight > 0 and init is not None) or degeneracy_threshold > 0:
                 prior = (prior_weight if init is not None else 0.0, _prior_offset(T, T0))
             dl, info, deg = _point_to_line_step(
-                moved[ok] - c, target[idx[ok]] - c, n, prior, degeneracy_threshold
+                moved[ok] - c, target[idx[ok]] - c, n, prior, degeneracy_threshold, remap_degenerate
             )
             dT = dl.copy()
             dT[:2, 2] = dl[:2, 2] + c - dl[:2, :2] @ c  # back to map coordinates
@@ -271,12 +274,17 @@ class SlamConfig:
     max_correction_translation: float = 0.25  # m, reject corrections larger than this w.r.t. odometry
     max_correction_rotation: float = np.radians(10.0)
     min_range: float = 0.15  # m, returns closer than this are the robot itself
-    # Degeneracy-aware matching (Zhang, Kaess & Singh 2016, solution remapping): the directions of the scan match's
+    # Degeneracy-aware matching (Zhang, Kaess & Singh 2016, solution remapping): the directions of a match's
     # point-to-line Hessian with fewer point-equivalents of information than this (rotation as arc length at the
-    # scan's RMS range) take the odometry prediction instead of the scan's pull. A scan along a featureless
-    # corridor has ~5 along the axis (normal noise alone), a room 70 or more in every direction; 15 still counts
-    # a door jamb or two as unconstrained. 0: off (the prior alone holds such directions).
+    # scan's RMS range) are unconstrained: the keyframe matches of the pose graph take them from the odometry
+    # prediction and their edges carry no information along them (so a loop closure moves the keyframes where
+    # the scans did not fix them). A scan along a featureless corridor has ~5 along the axis (normal noise
+    # alone), a room 70 or more in every direction; 15 still counts a door jamb or two as unconstrained. 0: off.
     degeneracy_threshold: float = 15.0
+    # remap the per-scan match too (the pose the robot uses). Off by default: benchmarks/slam_drift.py measured
+    # it 4x worse online in a 30 m corridor with alcoves (their weak constraints are right, the 1 %-off odometry
+    # is not) for 20 % better in a ring corridor; the odometry prior (prior_weight) already holds such scans
+    degeneracy_remap: bool = False
     # Loop closure: every keyframe is matched against the keyframes before it (the sequential edge) and against
     # earlier keyframes near its pose but far along the path (the loop edges, kept if the fit verifies); the
     # keyframe pose graph is optimised with GTSAM, and the submap and the grid are rebuilt from the corrected
@@ -302,6 +310,10 @@ class SlamConfig:
     odom_sigma_floor: float = 0.005  # m / rad, added: an edge of no travel is not exact
     # a keyframe that moves less than this (m, or rad) in the optimisation does not move (no rebuild for noise)
     loop_apply_threshold: float = 0.01
+    # Cauchy kernel on the loop edges, in standard deviations of their noise (0: plain Gaussian). A verified
+    # edge's residual before the optimisation is the drift itself, tens of standard deviations: a small scale
+    # would discount exactly the closures that matter
+    loop_robust_scale: float = 0.0
 
 
 class SlamUpdate(NamedTuple):
@@ -311,7 +323,7 @@ class SlamUpdate(NamedTuple):
     matched: bool
     rmse: float
     keyframe: bool
-    degenerate: int = 0  # directions of the scan match taken from odometry (SlamConfig.degeneracy_threshold)
+    degenerate: int = 0  # unconstrained directions of the scan match (SlamConfig.degeneracy_threshold)
     loop_closed: bool = False  # a loop closure moved the keyframes (and the pose) at this scan
 
 
@@ -403,7 +415,9 @@ class ScanMatchingSlam:
         self._voxels: set[tuple[int, int]] = set()
         #: the keyframe pose graph (None without loop closure), its verified loop edges and the optimisations
         #: that moved the keyframes
-        self.graph = PoseGraph() if self.config.loop_closure else None
+        self.graph = (
+            PoseGraph(robust_scale=self.config.loop_robust_scale) if self.config.loop_closure else None
+        )
         self.loop_closures: list[LoopClosure] = []
         self.corrections = 0
         self._path: list[float] = []  # path length (m) at each keyframe
@@ -499,6 +513,7 @@ class ScanMatchingSlam:
             target_normals=self._normals,
             prior_weight=c.prior_weight,
             degeneracy_threshold=c.degeneracy_threshold if c.metric == "point_to_line" else 0.0,
+            remap_degenerate=c.degeneracy_remap,
         )
         n_deg = res.degeneracy.n_degenerate if res.degeneracy is not None else 0
         cand = se2_from_matrix(res.T)
