@@ -13,10 +13,13 @@ the data points are the source, the model points the target; correspondences at 
 distance; fitness = matched / data points, rmse over the matched ones; each iteration estimates an update from the
 current correspondences, re-matches, and stops when both fitness and rmse change by less than their relative
 criteria, or after ``max_iterations``. In rigid mode the update is open3d's (Umeyama without scale, in the plane: the
-orthogonal fit, a reflection when the cross-covariance has a clearly negative determinant; a reflected result is
-rejected as mirrored, as for open3d); in translation mode it is the mean offset. When the cross-covariance is
-singular (all matched model points on one line) a rotation and a reflection fit equally well and open3d returns
-either, depending on rounding; this backend takes the rotation. Two shortcuts leave the result unchanged: the
+orthogonal fit, a reflection when the cross-covariance has a negative determinant beyond rounding, below
+-:data:`REFLECTION_DET` times its squared norm; a reflected result is rejected as mirrored, as for open3d, whose SVD
+flips the plane in the same case); in translation mode it is the mean offset. When the cross-covariance is singular
+to rounding (one or two matched pairs, or matched points exactly on one line) a rotation and a reflection fit equally
+well and open3d returns either, depending on rounding; this backend takes the rotation. Model points on the pixel
+lattice (the paper's) carry the offsets of :func:`tracker.registration.tie_break`, so that their cross-covariances
+are not singular to rounding and no event pixel is as far from two of them. Two shortcuts leave the result unchanged: the
 data-point filter's nearest model points are the first correspondences (the ICP starts at the identity), and when an
 iteration keeps every correspondence the next update would be the identity, so that last pass is not run.
 """
@@ -40,6 +43,9 @@ from tracker.registration import (
 
 CELL = 1.0  # px, side of the candidate-grid cells (smaller: fewer candidates per cell, more cells to build)
 _EPS = 1e-9  # px, slack of the data-point filter, as the reference backend's cKDTree bound
+# a determinant of the cross-covariance below -REFLECTION_DET x its squared norm is negative beyond rounding (the
+# lattice offsets of tracker.registration.tie_break give nearly collinear matches about 1e-10)
+REFLECTION_DET = 1e-13
 
 
 @njit(cache=True)
@@ -234,7 +240,7 @@ def _icp(
                 m11 = acc[7] - nc * qm1 * xm1
                 det = m00 * m11 - m01 * m10
                 scale = m00 * m00 + m01 * m01 + m10 * m10 + m11 * m11
-                if det < -1e-10 * scale:  # a reflection fits strictly better: open3d picks it too
+                if det < -REFLECTION_DET * scale:  # a reflection fits strictly better: open3d picks it too
                     phi = np.arctan2(m01 + m10, m00 - m11)
                     c, sn = np.cos(phi), np.sin(phi)
                     u00, u01, u10, u11 = c, sn, sn, -c

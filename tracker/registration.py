@@ -139,6 +139,40 @@ def icp_numpy(source: np.ndarray, target: np.ndarray, cfg: IcpConfig, init: np.n
     return T, float(fitness), float(rmse), False
 
 
+#: px: the offset of a model point on the pixel lattice (see :func:`tie_break`)
+TIE_BREAK_PX = 1e-5
+
+
+def tie_break(points: np.ndarray) -> np.ndarray:
+    """Model points with every point on the pixel lattice (integer x and y) moved by a fixed offset of at most
+    :data:`TIE_BREAK_PX` in each coordinate, a hash of its pixel; other points as they are.
+
+    Data points are event pixels, so against integer model points (Canny edge pixels, the paper's model points) many
+    data points are exactly as far from two model points, and the cross-covariance of ICP's first correspondences is
+    often exactly singular (matched model points on one row or column). Each backend then answers by the order of its
+    own search structure (open3d's k-d tree, the fast backend's candidate lists) or by the rounding of its SVD, and
+    the backends part ways. With the offsets no two model points are at the same distance from an event pixel and no
+    cross-covariance is exactly singular (by margins far above rounding: distances differ by about 1e-5 px, against
+    1e-13 px of rounding), so the nearest model point and the rotation are the same in every backend; the offsets
+    move a model point by at most 1.5e-5 px. Sub-pixel points (``detection.subpixel_edges``) are left alone: they
+    have no such ties."""
+    p = np.array(points, dtype=np.float64).reshape(-1, 2)
+    lattice = np.all(p == np.round(p), axis=1)
+    if not lattice.any():
+        return p
+    q = p[lattice].astype(np.int64).view(np.uint64)
+    with np.errstate(over="ignore"):
+        h = q[:, 0] * np.uint64(0x9E3779B97F4A7C15) + q[:, 1] * np.uint64(0xC2B2AE3D27D4EB4F)
+        h ^= h >> np.uint64(30)  # splitmix64's finaliser
+        h *= np.uint64(0xBF58476D1CE4E5B9)
+        h ^= h >> np.uint64(27)
+        h *= np.uint64(0x94D049BB133111EB)
+        h ^= h >> np.uint64(31)
+    u = np.column_stack([h >> np.uint64(32), h & np.uint64(0xFFFFFFFF)]).astype(np.float64) / 2.0**32
+    p[lattice] += TIE_BREAK_PX * (2.0 * u - 1.0)
+    return p
+
+
 def apply(T: np.ndarray, pts: np.ndarray) -> np.ndarray:
     """Apply a 3x3 homogeneous 2-D transform to N x 2 points (or one (2,) point)."""
     p = np.asarray(pts, dtype=np.float64)
@@ -245,9 +279,10 @@ class FeatureBank:
         return [Feature(int(i), self.centers[k].copy(), self.model(k)) for k, i in enumerate(self.ids)]
 
     def add(self, ids: np.ndarray, centers: np.ndarray, models: list[np.ndarray]) -> None:
-        """Append new features (their models in the current frame); the storage is compacted to the live ones."""
+        """Append new features (their models in the current frame, lattice points offset by :func:`tie_break`); the
+        storage is compacted to the live ones."""
         old = [self.points[self.offsets[s] : self.offsets[s + 1]] for s in self.slots]
-        stored = old + [np.asarray(m, dtype=np.float64).reshape(-1, 2) for m in models]
+        stored = old + [tie_break(m) for m in models]  # ties between backends broken the same way
         sizes = np.array([len(m) for m in stored], dtype=np.int64)
         self.offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
         self.points = np.ascontiguousarray(np.concatenate(stored)) if stored else np.zeros((0, 2))

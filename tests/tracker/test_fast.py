@@ -15,6 +15,7 @@ from tracker.detection import detect_features
 from tracker.events import time_slice
 from tracker.pipeline import ArrayFrame, ListFrameSource, Tracker, track_events
 from tracker.registration import (
+    TIE_BREAK_PX,
     FeatureBank,
     apply,
     data_points,
@@ -211,7 +212,8 @@ def test_collinear_data_fail_a_rigid_registration_but_not_a_translation():
     ref = register_open3d(img, bank.features(), 9, tr, IcpConfig())
     assert rigid.n_data[0] == 9 and not rigid.ok[0] and not ref[0].ok
     assert shift.ok[0]
-    np.testing.assert_allclose(shift.T[0][:2, 2], [1.0, 0.0], atol=1e-12)
+    # the lattice model points carry the tie-break offsets (tracker.registration.tie_break)
+    np.testing.assert_allclose(shift.T[0][:2, 2], [1.0, 0.0], atol=2 * TIE_BREAK_PX)
 
 
 def test_feature_bank_moves_keeps_and_compacts():
@@ -220,15 +222,16 @@ def test_feature_bank_moves_keeps_and_compacts():
     bank.add([7, 8], [[2.0, 3.0], [5.0, 6.0]], [m0, m1])
     T = np.array([_rigid(0.1, (1.0, -2.0)), _rigid(-0.2, (0.5, 0.5))])
     bank.move(T)
-    np.testing.assert_allclose(bank.model(0), apply(T[0], m0))
+    tb = 2 * TIE_BREAK_PX  # lattice model points are stored with their tie-break offsets
+    np.testing.assert_allclose(bank.model(0), apply(T[0], m0), atol=tb)
     np.testing.assert_allclose(bank.centers[1], apply(T[1], [5.0, 6.0]))
     bank.cache["x"] = 1
     bank.keep(np.array([False, True]))
     assert bank.ids.tolist() == [8] and bank.cache == {"x": 1}  # the storage is unchanged by keep
     bank.add([9], [[0.0, 0.0]], [m0])
     assert bank.ids.tolist() == [8, 9] and bank.cache == {} and len(bank.points) == 3
-    np.testing.assert_allclose(bank.model(0), apply(T[1], m1))
-    np.testing.assert_allclose(bank.model(1), m0)
+    np.testing.assert_allclose(bank.model(0), apply(T[1], m1), atol=tb)
+    np.testing.assert_allclose(bank.model(1), m0, atol=tb)
 
 
 # ------------------------------------------------------------------------------------------------------ tracks
