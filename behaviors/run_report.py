@@ -127,6 +127,12 @@ def _summary(success, reason, rec, slam, bb, gt_marker, standoff, wall, sim_t) -
         "odometry_drift_m": float(odrift[-1]),
         "keyframes": len(slam.keyframes),
         "scan_match_rate": float(np.mean([u.matched for u in slam.history])) if slam.history else 0.0,
+        # loop closure: verified loop edges, and the optimisations that moved the keyframes (and rebuilt the grid)
+        "loop_closures": len(slam.loop_closures),
+        "slam_corrections": int(slam.corrections),
+        "degenerate_scan_fraction": float(np.mean([u.degenerate > 0 for u in slam.history]))
+        if slam.history
+        else 0.0,
         "recoveries": int(bb.get("/recoveries") or 0),
         "wall_time_s": round(wall, 3),
         "real_time_factor": float(sim_t / wall) if wall > 0 else math.inf,

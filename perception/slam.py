@@ -282,8 +282,9 @@ class SlamConfig:
     # alone), a room 70 or more in every direction; 15 still counts a door jamb or two as unconstrained. 0: off.
     degeneracy_threshold: float = 15.0
     # remap the per-scan match too (the pose the robot uses). Off by default: benchmarks/slam_drift.py measured
-    # it 4x worse online in a 30 m corridor with alcoves (their weak constraints are right, the 1 %-off odometry
-    # is not) for 20 % better in a ring corridor; the odometry prior (prior_weight) already holds such scans
+    # it ~5x worse online in a 30 m corridor with alcoves (mean error 3.9 vs 0.8 cm: their weak constraints are
+    # right, the 1 %-off odometry is not) for 20 % better in a ring corridor (5.6 vs 7.1 cm); the odometry prior
+    # (prior_weight) already holds such scans
     degeneracy_remap: bool = False
     # Loop closure: every keyframe is matched against the keyframes before it (the sequential edge) and against
     # earlier keyframes near its pose but far along the path (the loop edges, kept if the fit verifies); the
