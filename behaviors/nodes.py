@@ -21,6 +21,7 @@ from py_trees.common import Access, Status
 
 from behaviors.frontiers import CameraCoverage, CoverageConfig
 from behaviors.planning import wrap
+from perception.readings import LidarScan
 from perception.slam import se3_from_se2
 
 # Blackboard keys and their initial values.
@@ -78,18 +79,35 @@ class _Node(py_trees.behaviour.Behaviour):
 class SensorsToBlackboard(_Node):
     """Polls the robot, feeds odometry and scans to SLAM (which updates the map), writes pose, scan, images, and
     how old each sensor's latest reading is (``sensor_age``: since its capture; since the first poll before any),
-    so that a sensor gone quiet is seen as stale instead of its last reading being taken for the present."""
+    so that a sensor gone quiet is seen as stale instead of its last reading being taken for the present.
+
+    Scans and images are placed by the odometry at their time, so one taken after the latest odometry waits for
+    the next (it would be placed at a stale pose), and one taken inside a gap of the odometry longer than
+    ``max_odometry_gap`` (an odometry outage) is dropped: no pose can be interpolated for it (counted in
+    ``dropped``)."""
 
     WRITE = ("t", "pose", "scan_points", "grid", "new_images", "sensor_age")
+
+    def __init__(self, name: str, max_odometry_gap: float = 0.25):
+        super().__init__(name)
+        self.max_odometry_gap = float(max_odometry_gap)
+        self.dropped = 0  # scans and images inside odometry gaps
 
     def setup(self, **kwargs) -> None:
         super().setup(**kwargs)
         self.slam = kwargs.get("slam", getattr(self, "slam", None))
         self.last: dict[str, float | None] = {"lidar": None, "odometry": None, "camera": None}
         self._t0: float | None = None
+        self._held: list = []  # (time, reading) taken after the latest odometry
+        self._gaps: list[tuple[float, float]] = []  # odometry gaps longer than max_odometry_gap
 
     def _ages(self, batch, now: float) -> dict[str, float]:
         self._t0 = now if self._t0 is None else self._t0
+        prev = self.last["odometry"]
+        for o in batch.odometry:
+            if prev is not None and o.t - prev > self.max_odometry_gap:
+                self._gaps = [*self._gaps[-7:], (prev, o.t)]
+            prev = o.t
         for name, times in (
             ("lidar", [r.t for r in batch.scans]),
             ("odometry", [r.t for r in batch.odometry]),
@@ -99,11 +117,30 @@ class SensorsToBlackboard(_Node):
                 self.last[name] = max(max(times), self.last[name] or -np.inf)
         return {k: now - (v if v is not None else self._t0) for k, v in self.last.items()}
 
+    def _placeable(self, batch) -> tuple[list, list]:
+        """The scans and images that odometry covers (the later ones held, those in a gap dropped)."""
+        horizon = self.last["odometry"]
+        if horizon is None:  # no odometry yet: scans cannot be placed; images wait in Detect_ArUco
+            return [], list(batch.images)
+        new = [(r.t, r) for r in batch.scans] + [(getattr(r, "stamp", horizon), r) for r in batch.images]
+        ready, pending, self._held = [], self._held, []
+        for t, r in pending + new:
+            if t > horizon + 1e-9:
+                self._held.append((t, r))
+            elif any(a < t < b for a, b in self._gaps):
+                self.dropped += 1
+            else:
+                ready.append(r)
+        del self._held[:-64]
+        scans = [r for r in ready if isinstance(r, LidarScan)]
+        return scans, [r for r in ready if not isinstance(r, LidarScan)]
+
     def update(self) -> Status:
         batch = self.robot.poll()
         self.bb.sensor_age = self._ages(batch, self.now())
+        scans, images = self._placeable(batch)
         # merge odometry and scans in time order so every scan has odometry up to its time
-        events = [(o.t, 0, o) for o in batch.odometry] + [(s.t, 1, s) for s in batch.scans]
+        events = [(o.t, 0, o) for o in batch.odometry] + [(s.t, 1, s) for s in scans]
         for _, kind, r in sorted(events, key=lambda e: (e[0], e[1])):
             if kind == 0:
                 self.slam.add_odometry(r.t, (r.x, r.y, r.yaw))
@@ -116,8 +153,8 @@ class SensorsToBlackboard(_Node):
         if self.slam.T_map_odom is not None:
             self.bb.pose = self.slam.pose
         self.bb.grid = self.slam.grid
-        self.bb.new_images = list(batch.images)
-        self.feedback_message = f"{len(batch.scans)} scans, {len(batch.images)} images"
+        self.bb.new_images = images
+        self.feedback_message = f"{len(scans)} scans, {len(images)} images"
         return Status.RUNNING
 
 

@@ -176,3 +176,19 @@ def test_the_mission_flag_sets_the_profile():
 
     cfg = mission_config(parse_args(["--faults", "harsh", "--set", "faults.outage_rate=0.1"]))
     assert cfg.faults.profile == "harsh" and cfg.faults.outage_rate == 0.1
+
+
+def test_scans_wait_for_odometry_and_those_inside_an_odometry_outage_are_dropped():
+    robot = QuietableRobot()
+    root, _, _ = _guarded(robot)
+    sensors = next(b for b in root.iterate() if isinstance(b, SensorsToBlackboard))
+    slam = sensors.slam
+    for k in range(50):  # odometry quiet from 1 s to 3 s: its next reading holds the whole gap
+        robot.quiet = {"odometry"} if 10 <= k < 30 else set()
+        root.tick_once()
+        robot.advance()
+    root.tick_once()
+    placed = [u.t for u in slam.history]
+    # the scans at 1.1 .. 3.0 s were taken inside the gap (1.0 s to 3.02 s): not placed at a stale pose, dropped
+    assert sensors.dropped == 20 and not any(1.05 < t < 3.01 for t in placed)
+    assert placed[-1] == pytest.approx(robot.t) and len(placed) == 50 - 20
