@@ -171,6 +171,27 @@ def _collinear(sx, sy, n):
     return lam / n <= COLLINEAR_VAR
 
 
+@njit(cache=True)
+def _few_models(jm, cxy, n):
+    """:func:`tracker.registration.few_models` of the first correspondences ``jm`` (candidate indices, -1: none)
+    of n data points: True when they name fewer than three distinct model points."""
+    ax = ay = bx = by = np.nan
+    for i in range(n):
+        j = jm[i]
+        if j < 0:
+            continue
+        x, y = cxy[j, 0], cxy[j, 1]
+        if np.isnan(ax):
+            ax, ay = x, y
+        elif x == ax and y == ay:
+            continue
+        elif np.isnan(bx):
+            bx, by = x, y
+        elif not (x == bx and y == by):
+            return False
+    return True
+
+
 @njit(cache=True, inline="always")
 def _accumulate(acc, x, y, q0, q1):
     acc[0] += x
@@ -326,7 +347,7 @@ def _register(image, centers, A, slots, half, rf2, rc2, max_iter, rel_fit, rel_r
                         jm[n] = -1
                     n += 1
         n_data[k] = n
-        if n < min_data or (not translation and _collinear(sx, sy, n)):
+        if n < min_data or (not translation and (_collinear(sx, sy, n) or _few_models(jm, cxy, n))):
             continue
         # §3.3.2: ICP from the identity, data points onto model points
         fitness = nc / n

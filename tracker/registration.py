@@ -67,6 +67,20 @@ def collinear(pts: np.ndarray) -> bool:
     return lam / n <= COLLINEAR_VAR
 
 
+def few_models(data: np.ndarray, model: np.ndarray, max_distance: float) -> bool:
+    """True when the first correspondences of ICP from the identity (each data point's nearest model point, closer
+    than ``max_distance``) name fewer than three distinct model points.
+
+    Their cross-covariance is then singular (one or two model points), and a rotation and a reflection fit equally
+    well: open3d returns either, depending on rounding (a reflection is rejected as mirrored), so the backends would
+    part ways on the same data. A rigid registration with such first correspondences is counted as failed, like
+    collinear data points, by every backend."""
+    if len(data) == 0 or len(model) == 0:
+        return True
+    d, idx = cKDTree(model).query(data, k=1, distance_upper_bound=max_distance)
+    return len(np.unique(idx[d < max_distance])) < 3
+
+
 def _to3(p: np.ndarray) -> np.ndarray:
     return np.column_stack([p, np.zeros(len(p))])
 
@@ -191,7 +205,10 @@ def register_per_feature(
     out = []
     for f in features:
         data = data_points(event_image, f, half, tracking.max_model_distance)
-        if len(data) < tracking.min_data_points or (icp.transform == "rigid" and collinear(data)):
+        rigid = icp.transform == "rigid"
+        if len(data) < tracking.min_data_points or (
+            rigid and (collinear(data) or few_models(data, f.model, icp.max_correspondence_distance))
+        ):
             out.append(Registration(IDENTITY, len(data), False, 0.0, 0.0))
             continue
         T_dm, fitness, rmse, mirrored = solver(data, f.model, icp)

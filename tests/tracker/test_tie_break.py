@@ -143,3 +143,25 @@ def test_the_paper_preset_gives_the_same_tracks_on_both_backends(shapes_6dof_sho
     np.testing.assert_array_equal(a[:, :2], b[:, :2])
     assert np.abs(a[:, 2:] - b[:, 2:]).max() < 1e-9
     assert runs[0].stats["dropped"] == runs[1].stats["dropped"]
+
+
+def test_first_correspondences_on_two_model_points_fail_a_rigid_registration_in_every_backend():
+    """Three data points whose nearest model points are only two (the case open3d answered with a rotation or a
+    reflection by rounding): a failed rigid registration in every backend; a translation still registers."""
+    from tracker.config import IcpConfig, TrackingConfig
+    from tracker.registration import few_models, register_numpy
+
+    model = np.array([[20.0, 20.0], [20.0, 26.0], [26.0, 20.0], [14.0, 14.0]])
+    img = np.zeros((40, 40), np.uint8)
+    img[[19, 21, 26], [20, 20, 21]] = 255  # (20, 19) and (20, 21) -> model 0; (21, 26) -> model 1
+    data = np.array([[20.0, 19.0], [20.0, 21.0], [21.0, 26.0]])
+    assert few_models(data, tie_break(model), 3.0)
+    assert not few_models(np.vstack([data, [[25.0, 20.0]]]), tie_break(model), 3.0)
+    tr, rigid = TrackingConfig(), IcpConfig()
+    args = (img, _bank([model], [(20.0, 20.0)]), 9, tr)
+    for reg in (register_open3d, register_numpy):
+        r = register_bank_per_feature(*args, rigid, reg)
+        assert r.n_data[0] == 3 and not r.ok[0]
+    r = fast.register_fast_bank(*args, rigid)
+    assert r.n_data[0] == 3 and not r.ok[0]
+    assert fast.register_fast_bank(*args, IcpConfig(transform="translation")).ok[0]
