@@ -6,7 +6,8 @@ see its README) and measures, for ``perception.aruco.ArucoDetector`` with its de
 - id sets with the right dictionary: images whose decoded ids equal the expected multiset (or lie within the
   recorded bounds), with the defaults and with the source's stated detector parameters; false ids (not expected, or
   outside the upper bound) with the right dictionary; detections with every other predefined dictionary (other
-  sizes of the same family excepted, as the README does); detections on the negatives.
+  sizes of the same family excepted, as the README does); detections on the negatives; on the AprilTag frames, the
+  ids against the AprilTag library's own (full resolution, its own region contrast floor).
 - board-image poses (every image of a board with a calibration): each marker's single-frame pose against its pose on
   the board, the board's pose fitted to all its corners (ChArUco: the chessboard corners; GridBoard: the marker
   corners, OpenCV's sub-pixel refinement) with ``solvePnP`` and ``solvePnPRefineLM``: position error (% of range),
@@ -122,6 +123,27 @@ def our_ids(gray: np.ndarray, **kw) -> list[int]:
     return sorted(d.id for d in ArucoDetector(ArucoConfig(**kw)).detect(gray))
 
 
+def library_ids(gray: np.ndarray, dictionary: str) -> list[int] | None:
+    """The AprilTag library's own ids (pupil-apriltags at full resolution with its own region contrast floor of 5
+    grey levels, edges refined: the detector's library instance with the library's setting), kept by the detector's
+    acceptance rule (bits corrected, decision margin); None for a dictionary that is no family of the library's."""
+    from perception.aruco import detector as det_mod
+    from perception.aruco.dictionaries import apriltag_family
+
+    family = apriltag_family(dictionary)
+    if family is None:
+        return None
+    lib = det_mod._apriltag_detector(family)  # one per family for the process (its destructor is unsafe)
+    if lib.quad_thresh is not None:
+        lib.quad_thresh.min_white_black_diff = det_mod._APRILTAG_DEFAULT_WHITE_BLACK_DIFF
+    max_hamming = det_mod._APRILTAG_MAX_HAMMING.get(family, 2)
+    return sorted(
+        int(t.tag_id)
+        for t in lib.detect(gray)
+        if t.hamming <= max_hamming and t.decision_margin >= det_mod._APRILTAG_MIN_MARGIN
+    )
+
+
 def id_sets(root: Path, entries: list[dict], other_dicts: bool) -> dict:
     """Counts per configuration: exact id sets, false ids (right dictionary), other-dictionary detections."""
     r = Counter()
@@ -153,6 +175,12 @@ def id_sets(root: Path, entries: list[dict], other_dicts: bool) -> dict:
         r["ocv_gets"] += ok_c
         r["ocv_gets_ours_too"] += ok_c and ok_o
         rows.append((Path(e["file"]).name, len(ours), len(ocv), ok_o, ok_c))
+        lib = library_ids(g, d)
+        if lib is not None and e.get("marker_border_bits", 1) == 1:
+            r["apriltag_images"] += 1
+            r["apriltag_ours"] += len(ours)
+            r["apriltag_library"] += len(lib)
+            r["apriltag_same_as_library"] += Counter(ours) == Counter(lib)
         if other_dicts and not e.get("custom_dictionary"):
             for name in DICTIONARIES:
                 if name.upper() == d.upper() or same_family(name, d.upper()):
@@ -386,6 +414,11 @@ def report(ids: dict, poses: dict, arm: dict, t: dict) -> dict:
     print(
         f"OpenCV's defaults get {c['ocv_gets']} of {c['images']} id sets; ours gets {c['ocv_gets_ours_too']} of those"
     )
+    print(
+        f"AprilTag frames ({c.get('apriltag_images', 0)}): tags ours {c.get('apriltag_ours', 0)}, the AprilTag library "
+        f"at its own settings (full resolution) {c.get('apriltag_library', 0)}; the same ids on "
+        f"{c.get('apriltag_same_as_library', 0)} of {c.get('apriltag_images', 0)}"
+    )
     so, sc, s4 = pose_stats(poses["ours"]), pose_stats(poses["ocv"]), pose_stats(poses["corners"])
     print("== board-image poses, real calibrations (each marker vs the board's pose)")
     print(f"{'':46s} {'ours':>8s}  {'OpenCV':>8s}  ratio  {'ours, 4 corners':>15s}")
@@ -430,6 +463,7 @@ def report(ids: dict, poses: dict, arm: dict, t: dict) -> dict:
         "id_sets_where_opencv_gets_them": c["ocv_gets_ours_too"] == c["ocv_gets"],
         "no_false_ids_right_dictionary": c["false_ours"] == 0,
         "negatives_empty": c.get("neg_ours", 0) == 0,
+        "apriltag_ids_as_the_library": c.get("apriltag_same_as_library", 0) == c.get("apriltag_images", 0),
         "board_pose_no_flips": so["flips"] == 0,
         "board_pose_position_within_1pct_every_marker": so["pos_pct_max"] <= 1.0,
         "board_pose_90pct_angles_within_2deg": so["angles_within_2deg"] >= 0.9,

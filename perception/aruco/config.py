@@ -87,10 +87,12 @@ class ArucoConfig:
     backend: str = "auto"
     # AprilTag library: the least black/white difference (grey levels) of a region it segments, as this fraction of
     # the frame's grey range (1st to 99th percentile), instead of the library's fixed 5. Low-contrast texture (a
-    # floor, noise) is then never clustered and fitted: on the 640 x 480 real frames that is 2/3 of the library's
-    # time. On the real tag36h11 frames the first tag or corner changes at 0.34-0.75 of the range (a shadowed tag,
-    # tilted 70 deg); tags darker than this share of the range are lost. 0: the library's 5 grey levels.
-    apriltag_min_contrast: float = 0.2
+    # floor, sensor noise) is then never clustered and fitted: on the 640 x 480 real frame with three tags that is
+    # 2/3 of the library's time (16 -> 5.5 ms). On the real tag36h11 frames the first tag or corner changes at 0.34
+    # of the range (a shadowed tag turned 70 deg), the others at 0.48-0.75: with 0.25 every frame gives the library's
+    # own ids and corners (benchmarks/aruco_real.py). Tags fainter than about this share of the frame's range (deep
+    # shadow in a bright frame) are lost; 0 keeps the library's 5 grey levels.
+    apriltag_min_contrast: float = 0.25
     # The ids whose poses are refined (pattern, photometric); None: every marker. The others keep the pose of their
     # (edge-refined) corners: refinement is the cost of a frame, spend it on the markers whose pose is used.
     pose_ids: tuple[int, ...] | None = None

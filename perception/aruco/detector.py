@@ -230,8 +230,10 @@ def _quad_thresh_params(det):
 
 
 def grey_range(gray: np.ndarray) -> int:
-    """The frame's grey range: 99th minus 1st percentile (from the histogram: 0.1 ms for 640 x 480)."""
-    h = cv2.calcHist([gray], [0], None, [256], [0, 256]).ravel().cumsum()
+    """The frame's grey range: 99th minus 1st percentile, from the histogram of every 4th pixel of every 4th row
+    (30 us for 640 x 480; the whole frame's: 150 us)."""
+    sample = np.ascontiguousarray(gray[::4, ::4]) if min(gray.shape[:2]) >= 64 else gray
+    h = cv2.calcHist([sample], [0], None, [256], [0, 256]).ravel().cumsum()
     return int(np.searchsorted(h, 0.99 * h[-1])) - int(np.searchsorted(h, 0.01 * h[-1]))
 
 
@@ -311,9 +313,16 @@ class ArucoDetector:
                 continue
             det = self.from_corners(mid, corners, t)
             if pattern and det.has_pose and refine:
-                det = self._refine_by_pattern(g, det)
-                if cfg.photometric:
-                    det = self._refine_photometric(gray, det)
+                if self._photometric_applies(det) and self._corners_decided(det):
+                    # the corners chose the solution and the photometric fit will refine it: the edge-point fit
+                    # would only move its start (the same figures, benchmarks/aruco_*.py); it stands in when the
+                    # photometric fit is not kept
+                    fit = self._refine_photometric(gray, det)
+                    det = fit if fit is not det else self._refine_by_pattern(g, det)
+                else:
+                    det = self._refine_by_pattern(g, det)
+                    if cfg.photometric:
+                        det = self._refine_photometric(gray, det)
             out.append(det)
         return out
 
@@ -361,12 +370,7 @@ class ArucoDetector:
             PoseSolution(det.rvec, det.tvec, det.T_cam_marker, det.reprojection_error),
             *det.alternatives,
         ]
-        gap = min((a.reprojection_error for a in det.alternatives), default=np.inf) - det.reprojection_error
-        decisive = (
-            det.choice == "error"
-            and (det.ambiguity_ratio or 0.0) < self.config.decisive_ratio
-            and gap > self.config.decisive_gap_px
-        )
+        decisive = self._corners_decided(det)
         if decisive:
             cands = cands[:1]  # the corners decided: only the chosen pose is refined
         R0, t0 = det.T_cam_marker[:3, :3], det.T_cam_marker[:3, 3]
@@ -416,14 +420,27 @@ class ArucoDetector:
         others = tuple(r[0] for i, r in enumerate(refined) if i != k) if not decisive else det.alternatives
         return self._adopt_pose(det, best, others, choice)
 
+    def _corners_decided(self, det: MarkerDetection) -> bool:
+        """Whether the 4-corner reprojection errors chose the pose decisively (``decisive_ratio``, ``decisive_gap_px``)."""
+        gap = min((a.reprojection_error for a in det.alternatives), default=np.inf) - det.reprojection_error
+        return (
+            det.choice == "error"
+            and (det.ambiguity_ratio or 0.0) < self.config.decisive_ratio
+            and gap > self.config.decisive_gap_px
+        )
+
+    def _photometric_applies(self, det: MarkerDetection) -> bool:
+        """Whether the photometric refinement is on and the marker's cells are narrow enough for it."""
+        cell_px = float(np.mean(np.linalg.norm(det.corners[_NEXT] - det.corners, axis=1))) / self._bits
+        return self.config.photometric and cell_px <= self.config.photometric_max_cell_px
+
     def _refine_photometric(self, gray: np.ndarray, det: MarkerDetection) -> MarkerDetection:
         """The pose refined by :func:`perception.aruco.photometric.refine_pose_photometric` when the marker's cells
         are at most ``photometric_max_cell_px`` wide; kept only when the fit lowered its residual and moved the pose
         by less than ``_PHOTOMETRIC_MAX_TURN_DEG`` and 2 % of the distance (otherwise the pose stays)."""
         from perception.aruco.photometric import refine_pose_photometric, white_grid
 
-        cell_px = float(np.mean(np.linalg.norm(det.corners[_NEXT] - det.corners, axis=1)))
-        if cell_px / self._bits > self.config.photometric_max_cell_px:
+        if not self._photometric_applies(det):
             return det
         grid = self._white_grids.get(det.id)
         if grid is None:

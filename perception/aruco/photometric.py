@@ -176,14 +176,9 @@ def _pixel_rays(pixels: np.ndarray, camera: CameraModel) -> np.ndarray:
 
 def _plane_homography(rvec, tvec) -> np.ndarray:
     """The 3 x 3 map of marker-plane points (x, y, 1) to camera rays for a pose."""
-    R = cv2.Rodrigues(np.asarray(rvec, dtype=np.float64))[0]
-    return np.column_stack([R[:, 0], R[:, 1], np.asarray(tvec, dtype=np.float64)])
-
-
-def _plane_xy(rays: np.ndarray, Hm: np.ndarray):
-    """Where each ray meets the marker plane, in marker coordinates, and whether it does so in front of the camera."""
-    q = rays @ np.linalg.inv(Hm).T
-    return q[:, 0] / q[:, 2], q[:, 1] / q[:, 2], q[:, 2] > 0
+    H = cv2.Rodrigues(np.asarray(rvec, dtype=np.float64))[0]
+    H[:, 2] = np.asarray(tvec, dtype=np.float64).reshape(3)
+    return H
 
 
 def white_grid(black_cells: np.ndarray) -> np.ndarray:
@@ -197,7 +192,7 @@ def white_grid(black_cells: np.ndarray) -> np.ndarray:
 class _Model:
     """The marker seen by one camera: per selected pixel, its undistorted ray; evaluates residuals for parameters."""
 
-    def __init__(self, gray, camera: CameraModel, grid: np.ndarray, marker_size: float, pixels: np.ndarray):
+    def __init__(self, gray, camera: CameraModel, grid, marker_size: float, pixels: np.ndarray, rays=None):
         self.camera = camera
         self.grid = np.ascontiguousarray(grid, dtype=np.float64)
         self.cells = grid.shape[0] - 2  # the marker's own cells per side (border included)
@@ -206,121 +201,209 @@ class _Model:
         self.x_left = -marker_size / 2 - self.cell
         self.y_top = marker_size / 2 + self.cell
         self.I = gray[pixels[:, 1], pixels[:, 0]].astype(np.float64)
-        self.rays = _pixel_rays(pixels, camera)
+        self.rays = np.ascontiguousarray(_pixel_rays(pixels, camera) if rays is None else rays)
         self.fx, self.fy = float(camera.K[0, 0]), float(camera.K[1, 1])
-        self._last = None  # (pose and blur, white(...)) of the last evaluation
+        self._last_model = None  # (parameters, _model_at(...)) of the last evaluation
 
-    def marker_xy(self, rvec, tvec):
-        """(x, y) on the marker plane of each pixel's ray, and the plane-to-ray homography."""
-        Hm = _plane_homography(rvec, tvec)
-        x, y, _ = _plane_xy(self.rays, Hm)
-        return x, y, Hm
-
-    def marker_coords(self, rvec, tvec):
-        """(x, y) on the marker plane of each pixel's ray, the pixel's box half-widths and the blur's std factors
-        there (marker units per px)."""
-        Hm = _plane_homography(rvec, tvec)
-        n = len(self.rays)
-        out = np.empty((6, n))
-        _plane_coords(self.rays, np.linalg.inv(Hm), Hm, self.fx, self.fy, out)
-        return out[0], out[1], out[2], out[3], out[4], out[5]
-
-    def white(self, rvec, tvec, blur, coords=None):
-        """(W, dW/dx, dW/dy, dW/dblur, x, y) at each pixel for a pose and blur (px)."""
-        x, y, ax, ay, kx, ky = self.marker_coords(rvec, tvec) if coords is None else coords
-        s = max(blur, 0.02)
-        n = len(x)
-        out, gx, gy, gs = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-        _white_fraction(
-            x, y, ax, ay, s * kx, s * ky, self.grid, self.x_left, self.y_top, self.cell, out, gx, gy, gs
+    def _model_at(self, params):
+        """(W, dW/dx, dW/dy, dW/dblur, x, y, max(W, 1e-9), its gamma power, residuals, contrast, lighting design)
+        at ``params``, kept for the last parameters asked (the Jacobian at an accepted step is taken where its
+        residuals were just evaluated). One compiled call (:func:`_model_kernel`)."""
+        key = np.ascontiguousarray(params[:8], dtype=np.float64)
+        if self._last_model is not None and np.array_equal(self._last_model[0], key):
+            return self._last_model[1]
+        out = _model_kernel(
+            key, self.rays, self.fx, self.fy, self.grid, self.x_left, self.y_top, self.cell, self.size, self.I
         )
-        return np.clip(out, 0.0, 1.0), gx, gy, gs / s, x, y
-
-    def _lighting(self, Wg, x, y):
-        xs, ys = x / self.size, y / self.size
-        A = np.column_stack([1 - Wg, (1 - Wg) * xs, (1 - Wg) * ys, Wg, Wg * xs, Wg * ys])
-        AtA = A.T @ A
-        coef = np.linalg.solve(AtA + 1e-9 * np.trace(AtA) * np.eye(6), A.T @ self.I)
-        contrast = (coef[3] - coef[0]) + (coef[4] - coef[1]) * xs + (coef[5] - coef[2]) * ys
-        return self.I - A @ coef, contrast, A
-
-    def _white_at(self, params):
-        """:meth:`white` at the pose and blur of ``params``, kept for the last parameters asked (the Jacobian at an
-        accepted step is taken where its residuals were just evaluated)."""
-        key = np.asarray(params[:7], dtype=np.float64)
-        if self._last is not None and np.array_equal(self._last[0], key):
-            return self._last[1]
-        out = self.white(key[:3], key[3:6], abs(key[6]))
-        self._last = (key.copy(), out)
+        self._last_model = (key.copy(), out)
         return out
 
     def residuals(self, params):
         """Residuals (grey levels) of parameters (rvec, tvec, blur, gamma), the lighting solved linearly."""
-        W, _, _, _, x, y = self._white_at(params)
-        return self._lighting(np.maximum(W, 1e-9) ** max(params[7], 0.2), x, y)[0]
+        return self._model_at(params)[8]
 
     def jacobian(self, params):
         """(residuals, N x 14 Jacobian): pose through the marker coordinates (finite differences of the cheap ray
         intersection, then dW/dx, dW/dy in closed form), blur and gamma in closed form, then the 6 lighting
         coefficients (at their linear solution): solving for all together keeps the coupling of tilt and lighting
         gradient in each step (holding the lighting fixed converges slowly along it)."""
-        blur, gamma = abs(params[6]), max(params[7], 0.2)
-        W, gx, gy, gb, x, y = self._white_at(params)
-        Wc = np.maximum(W, 1e-9)
-        Wg = Wc**gamma
-        r, contrast, A = self._lighting(Wg, x, y)
-        dM_dW = contrast * gamma * Wc ** (gamma - 1.0)
-        J = np.empty((len(r), 14))
-        J[:, 8:] = -A
-        # the six perturbed poses' ray-plane intersections in one product (6 x N x 3)
-        hs = np.array([1e-6] * 3 + [1e-6 * max(abs(params[5]), 1e-3)] * 3)
-        Hinv = np.empty((6, 3, 3))
-        for k in range(6):
-            p = np.array(params[:6], dtype=np.float64)
-            p[k] += hs[k]
-            Hinv[k] = np.linalg.inv(_plane_homography(p[:3], p[3:6]))
-        q = self.rays @ Hinv.transpose(0, 2, 1)
-        xk, yk = q[:, :, 0] / q[:, :, 2], q[:, :, 1] / q[:, :, 2]
-        J[:, :6] = (-dM_dW * (gx * (xk - x) + gy * (yk - y)) / hs[:, None]).T
-        J[:, 6] = -dM_dW * gb * (1.0 if params[6] >= 0 else -1.0) * (1.0 if blur > 0.02 else 0.0)
-        J[:, 7] = -contrast * Wg * np.log(Wc)
-        return r, J
+        W, gx, gy, gb, x, y, Wc, Wg, r, contrast, A = self._model_at(params)
+        key = np.ascontiguousarray(params[:8], dtype=np.float64)
+        return r, _jacobian_kernel(key, self.rays, x, y, gx, gy, gb, Wc, Wg, contrast, A)
+
+
+@njit(cache=True)
+def _rotation(rx, ry, rz):  # pragma: no cover - compiled
+    """The rotation matrix of a rotation vector (Rodrigues' formula, as cv2.Rodrigues)."""
+    th = math.sqrt(rx * rx + ry * ry + rz * rz)
+    R = np.eye(3)
+    if th > 1e-15:
+        ux, uy, uz = rx / th, ry / th, rz / th
+        c, sn = math.cos(th), math.sin(th)
+        C = 1.0 - c
+        R[0, 0], R[0, 1], R[0, 2] = c + ux * ux * C, ux * uy * C - uz * sn, ux * uz * C + uy * sn
+        R[1, 0], R[1, 1], R[1, 2] = uy * ux * C + uz * sn, c + uy * uy * C, uy * uz * C - ux * sn
+        R[2, 0], R[2, 1], R[2, 2] = uz * ux * C - uy * sn, uz * uy * C + ux * sn, c + uz * uz * C
+    return R
+
+
+@njit(cache=True)
+def _homography_of(p):  # pragma: no cover - compiled
+    """:func:`_plane_homography` of the pose p[:6] (rvec, tvec)."""
+    H = _rotation(p[0], p[1], p[2])
+    H[0, 2], H[1, 2], H[2, 2] = p[3], p[4], p[5]
+    return H
+
+
+@njit(cache=True)
+def _model_kernel(p, rays, fx, fy, grid, x_left, y_top, cell, size, intensity):  # pragma: no cover - compiled
+    """The model at parameters p (rvec, tvec, blur, gamma): W (the white fraction, clipped to [0, 1]) and its
+    derivatives along x, y and the blur, the marker-plane x, y of each ray, max(W, 1e-9) and its gamma power, then
+    the lighting (dark and light affine in the marker plane) solved linearly: residuals, contrast, design matrix."""
+    n = rays.shape[0]
+    Hm = _homography_of(p)
+    c = np.empty((6, n))
+    _plane_coords(rays, np.linalg.inv(Hm), Hm, fx, fy, c)
+    s = max(abs(p[6]), 0.02)
+    W, gx, gy, gs = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    _white_fraction(c[0], c[1], c[2], c[3], s * c[4], s * c[5], grid, x_left, y_top, cell, W, gx, gy, gs)
+    gamma = max(p[7], 0.2)
+    x, y = c[0].copy(), c[1].copy()
+    gb, Wc, Wg = np.empty(n), np.empty(n), np.empty(n)
+    A = np.empty((n, 6))
+    for i in range(n):
+        W[i] = min(max(W[i], 0.0), 1.0)
+        gb[i] = gs[i] / s
+        Wc[i] = max(W[i], 1e-9)
+        Wg[i] = Wc[i] ** gamma
+        xs, ys = x[i] / size, y[i] / size
+        A[i, 0] = 1.0 - Wg[i]
+        A[i, 1] = A[i, 0] * xs
+        A[i, 2] = A[i, 0] * ys
+        A[i, 3] = Wg[i]
+        A[i, 4] = Wg[i] * xs
+        A[i, 5] = Wg[i] * ys
+    AtA = np.zeros((6, 6))
+    rhs = np.zeros(6)
+    for i in range(n):
+        for a in range(6):
+            rhs[a] += A[i, a] * intensity[i]
+            for b in range(6):
+                AtA[a, b] += A[i, a] * A[i, b]
+    tr = 0.0
+    for a in range(6):
+        tr += AtA[a, a]
+    for a in range(6):
+        AtA[a, a] += 1e-9 * tr
+    coef = np.linalg.solve(AtA, rhs)
+    r, contrast = np.empty(n), np.empty(n)
+    for i in range(n):
+        xs, ys = x[i] / size, y[i] / size
+        contrast[i] = (coef[3] - coef[0]) + (coef[4] - coef[1]) * xs + (coef[5] - coef[2]) * ys
+        m = 0.0
+        for a in range(6):
+            m += A[i, a] * coef[a]
+        r[i] = intensity[i] - m
+    return W, gx, gy, gb, x, y, Wc, Wg, r, contrast, A
+
+
+@njit(cache=True)
+def _jacobian_kernel(p, rays, x, y, gx, gy, gb, Wc, Wg, contrast, A):  # pragma: no cover - compiled
+    """N x 14 Jacobian of the residuals at p (see :meth:`_Model.jacobian`): the pose by finite differences of the
+    ray-plane intersections, blur and gamma in closed form, the lighting coefficients (minus the design)."""
+    n = rays.shape[0]
+    gamma = max(p[7], 0.2)
+    blur_on = (1.0 if p[6] >= 0 else -1.0) * (1.0 if abs(p[6]) > 0.02 else 0.0)
+    J = np.empty((n, 14))
+    dM = np.empty(n)
+    for i in range(n):
+        dM[i] = contrast[i] * gamma * Wc[i] ** (gamma - 1.0)
+        J[i, 6] = -dM[i] * gb[i] * blur_on
+        J[i, 7] = -contrast[i] * Wg[i] * math.log(Wc[i])
+        for a in range(6):
+            J[i, 8 + a] = -A[i, a]
+    ht = 1e-6 * max(abs(p[5]), 1e-3)
+    for k in range(6):
+        q = p[:6].copy()
+        h = 1e-6 if k < 3 else ht
+        q[k] += h
+        Hi = np.linalg.inv(_homography_of(q))
+        for i in range(n):
+            r0, r1, r2 = rays[i, 0], rays[i, 1], rays[i, 2]
+            w = Hi[2, 0] * r0 + Hi[2, 1] * r1 + Hi[2, 2] * r2
+            xk = (Hi[0, 0] * r0 + Hi[0, 1] * r1 + Hi[0, 2] * r2) / w
+            yk = (Hi[1, 0] * r0 + Hi[1, 1] * r1 + Hi[1, 2] * r2) / w
+            J[i, k] = -dM[i] * (gx[i] * (xk - x[i]) + gy[i] * (yk - y[i])) / h
+    return J
+
+
+@njit(cache=True)
+def _near_boundary(r0, r1, r2, Hinv, grid, x_left, y_top, cell, m, band):  # pragma: no cover - compiled
+    """Whether the ray (r0, r1, r2) meets the marker plane (through Hinv) in front of the camera, within ``m`` of
+    the centre along both axes, and within ``band`` (marker units) of a boundary between cells of different colour
+    of ``grid`` (1 = white; outside it: white)."""
+    n_g = grid.shape[0]
+    q0 = Hinv[0, 0] * r0 + Hinv[0, 1] * r1 + Hinv[0, 2] * r2
+    q1 = Hinv[1, 0] * r0 + Hinv[1, 1] * r1 + Hinv[1, 2] * r2
+    q2 = Hinv[2, 0] * r0 + Hinv[2, 1] * r1 + Hinv[2, 2] * r2
+    x, y = q0 / q2, q1 / q2
+    if not (q2 > 0 and abs(x) <= m and abs(y) <= m):
+        return False
+    fx, fy = (x - x_left) / cell, (y_top - y) / cell
+    row, col = int(math.floor(fy)), int(math.floor(fx))
+    jx, jy = int(np.rint(fx)), int(np.rint(fy))
+    if abs(fx - jx) * cell < band:
+        a = grid[row, jx - 1] if (0 <= row < n_g and 0 <= jx - 1 < n_g) else 1.0
+        b = grid[row, jx] if (0 <= row < n_g and 0 <= jx < n_g) else 1.0
+        if a != b:
+            return True
+    if abs(fy - jy) * cell < band:
+        a = grid[jy - 1, col] if (0 <= jy - 1 < n_g and 0 <= col < n_g) else 1.0
+        b = grid[jy, col] if (0 <= jy < n_g and 0 <= col < n_g) else 1.0
+        return a != b
+    return False
 
 
 @njit(cache=True)
 def _near_boundaries(rays, Hinv, grid, x_left, y_top, cell, m, band):  # pragma: no cover - compiled
-    """Per ray: whether it meets the marker plane (through Hinv) in front of the camera, within ``m`` of the
-    centre along both axes, and within ``band`` (marker units) of a boundary between cells of different colour of
-    ``grid`` (1 = white; outside it: white)."""
-    n_g = grid.shape[0]
+    """:func:`_near_boundary` of each ray."""
     keep = np.zeros(rays.shape[0], np.bool_)
     for i in range(rays.shape[0]):
-        q0 = Hinv[0, 0] * rays[i, 0] + Hinv[0, 1] * rays[i, 1] + Hinv[0, 2] * rays[i, 2]
-        q1 = Hinv[1, 0] * rays[i, 0] + Hinv[1, 1] * rays[i, 1] + Hinv[1, 2] * rays[i, 2]
-        q2 = Hinv[2, 0] * rays[i, 0] + Hinv[2, 1] * rays[i, 1] + Hinv[2, 2] * rays[i, 2]
-        x, y = q0 / q2, q1 / q2
-        if not (q2 > 0 and abs(x) <= m and abs(y) <= m):
-            continue
-        fx, fy = (x - x_left) / cell, (y_top - y) / cell
-        row, col = int(math.floor(fy)), int(math.floor(fx))
-        jx, jy = int(np.rint(fx)), int(np.rint(fy))
-        near = False
-        if abs(fx - jx) * cell < band:
-            a = grid[row, jx - 1] if (0 <= row < n_g and 0 <= jx - 1 < n_g) else 1.0
-            b = grid[row, jx] if (0 <= row < n_g and 0 <= jx < n_g) else 1.0
-            near = a != b
-        if not near and abs(fy - jy) * cell < band:
-            a = grid[jy - 1, col] if (0 <= jy - 1 < n_g and 0 <= col < n_g) else 1.0
-            b = grid[jy, col] if (0 <= jy < n_g and 0 <= col < n_g) else 1.0
-            near = a != b
-        keep[i] = near
+        keep[i] = _near_boundary(rays[i, 0], rays[i, 1], rays[i, 2], Hinv, grid, x_left, y_top, cell, m, band)
     return keep
+
+
+@njit(cache=True)
+def _near_boundaries_pinhole(
+    u0, u1, v0, v1, Kinv, Hinv, grid, x_left, y_top, cell, m, band
+):  # pragma: no cover
+    """The pixels of the box [u0, u1] x [v0, v1] (row by row) whose pinhole ray (through K's inverse) passes
+    :func:`_near_boundary`, and their rays."""
+    n = (u1 - u0 + 1) * (v1 - v0 + 1)
+    pix = np.empty((n, 2), np.int64)
+    rays = np.empty((n, 3))
+    k = 0
+    for v in range(v0, v1 + 1):
+        for u in range(u0, u1 + 1):
+            r0 = Kinv[0, 0] * u + Kinv[0, 1] * v + Kinv[0, 2]
+            r1 = Kinv[1, 0] * u + Kinv[1, 1] * v + Kinv[1, 2]
+            r2 = Kinv[2, 0] * u + Kinv[2, 1] * v + Kinv[2, 2]
+            if _near_boundary(r0, r1, r2, Hinv, grid, x_left, y_top, cell, m, band):
+                pix[k, 0], pix[k, 1] = u, v
+                rays[k, 0], rays[k, 1], rays[k, 2] = r0, r1, r2
+                k += 1
+    return pix[:k].copy(), rays[:k].copy()
 
 
 def select_pixels(gray, camera, grid, marker_size, rvec, tvec, band_px=2.5, max_pixels=800, seed=0):
     """Pixels within half a cell of the black square and within ``band_px`` of a boundary between cells of
     different colour (at the given pose): where the image says something about the pose. At most ``max_pixels``
     (a seeded subsample)."""
+    return _select(gray, camera, grid, marker_size, rvec, tvec, band_px, max_pixels, seed)[0]
+
+
+def _select(gray, camera, grid, marker_size, rvec, tvec, band_px=2.5, max_pixels=800, seed=0):
+    """:func:`select_pixels` and the pixels' undistorted rays."""
     n_cells = grid.shape[0] - 2
     cell = marker_size / n_cells
     m = marker_size / 2 + 0.5 * cell
@@ -331,20 +414,25 @@ def select_pixels(gray, camera, grid, marker_size, rvec, tvec, band_px=2.5, max_
     u0, v0 = np.maximum(np.floor(uv.min(axis=0)).astype(int), 0)
     u1, v1 = np.minimum(np.ceil(uv.max(axis=0)).astype(int), [W - 1, H - 1])
     if u1 <= u0 or v1 <= v0:
-        return np.empty((0, 2), dtype=np.int64)
-    uu, vv = np.meshgrid(np.arange(u0, u1 + 1), np.arange(v0, v1 + 1))
-    pix = np.column_stack([uu.ravel(), vv.ravel()])
+        return np.empty((0, 2), dtype=np.int64), np.empty((0, 3))
     side_px = float(np.mean(np.linalg.norm(np.roll(uv, -1, axis=0) - uv, axis=1))) * marker_size / (2 * m)
     band = band_px * marker_size / max(side_px, 1e-9)  # marker units
     x_left, y_top = -marker_size / 2 - cell, marker_size / 2 + cell
-    keep = _near_boundaries(
-        _pixel_rays(pix, camera), np.linalg.inv(Hm), np.ascontiguousarray(grid, dtype=np.float64),
-        x_left, y_top, cell, m, band,
-    )  # fmt: skip
-    pix = pix[keep]
+    grid = np.ascontiguousarray(grid, dtype=np.float64)
+    if not np.any(camera.dist):  # pinhole: the rays from K's inverse, in the same pass
+        pix, rays = _near_boundaries_pinhole(
+            u0, u1, v0, v1, np.linalg.inv(camera.K), np.linalg.inv(Hm), grid, x_left, y_top, cell, m, band
+        )
+    else:
+        uu, vv = np.meshgrid(np.arange(u0, u1 + 1), np.arange(v0, v1 + 1))
+        pix = np.column_stack([uu.ravel(), vv.ravel()])
+        rays = _pixel_rays(pix, camera)
+        keep = _near_boundaries(rays, np.linalg.inv(Hm), grid, x_left, y_top, cell, m, band)
+        pix, rays = pix[keep], rays[keep]
     if len(pix) > max_pixels:
-        pix = pix[np.sort(np.random.default_rng(seed).choice(len(pix), max_pixels, replace=False))]
-    return pix
+        pick = np.sort(np.random.default_rng(seed).choice(len(pix), max_pixels, replace=False))
+        pix, rays = pix[pick], rays[pick]
+    return pix, rays
 
 
 def refine_pose_photometric(
@@ -356,12 +444,16 @@ def refine_pose_photometric(
     tvec: np.ndarray,
     iterations: int = 3,
     max_pixels: int = 800,
+    stop_deg: float = 0.02,
+    stop_frac: float = 2e-4,
 ) -> PhotometricFit | None:
-    """Levenberg-Marquardt on (rvec, tvec, blur, gamma) from the given pose; None when too few pixels are usable."""
-    pix = select_pixels(gray, camera, grid, marker_size, rvec, tvec, max_pixels=max_pixels)
+    """Levenberg-Marquardt on (rvec, tvec, blur, gamma) from the given pose; None when too few pixels are usable.
+    Stops early after a step that turned the pose less than ``stop_deg`` and moved it less than ``stop_frac`` of
+    its distance."""
+    pix, rays = _select(gray, camera, grid, marker_size, rvec, tvec, max_pixels=max_pixels)
     if len(pix) < 40:
         return None
-    model = _Model(gray, camera, grid, marker_size, pix)
+    model = _Model(gray, camera, grid, marker_size, pix, rays)
     x = np.concatenate([np.asarray(rvec, float).reshape(3), np.asarray(tvec, float).reshape(3), [0.5, 1.0]])
     rms_start = None
     lam = 1e-4
@@ -385,7 +477,10 @@ def refine_pose_photometric(
                 x, cost, lam, improved = xn, cn, max(lam / 3, 1e-7), True
                 break
             lam *= 5
-        if not improved or np.abs(step[:3]).max() < 1e-5:
+        if not improved or (
+            np.abs(step[:3]).max() < math.radians(stop_deg)
+            and np.linalg.norm(step[3:6]) < stop_frac * np.linalg.norm(x[3:6])
+        ):
             break
     if not np.all(np.isfinite(x)):
         return None

@@ -276,3 +276,25 @@ def test_a_bad_board_file_is_named(tmp_path):
     )
     with pytest.raises(ArucoError, match="63 markers from id 0 do not fit in DICT_4X4_50"):
         load_board(bad)
+
+
+@pytest.mark.parametrize("name", ["dt_rotation_70.png", "dt_test_image.png", "wpi_tag1_640_480.jpg"])
+def test_apriltag_contrast_floor_keeps_the_library_s_tags_and_corners(name):
+    """The default region contrast floor (apriltag_min_contrast) finds the tags and corners the library finds with
+    its own 5 grey levels, on the faintest real frames (a shadowed tag turned 70 deg, low light, a dark frame)."""
+    e = entry(name)
+    gray = cv2.imread(str(DATA / e["file"]), cv2.IMREAD_GRAYSCALE)
+
+    def quads(**kw):
+        return dict(
+            ArucoDetector(ArucoConfig(dictionary=e["dictionary"], edge_refinement=False, **kw)).find_quads(
+                gray
+            )
+        )
+
+    floor, library = quads(), quads(apriltag_min_contrast=0.0)
+    assert sorted(floor) == sorted(library) == sorted(e["expected_ids"])
+    for i, c in library.items():
+        assert np.max(np.abs(floor[i] - c)) < 0.05
+    with pytest.raises(ArucoError, match="apriltag_min_contrast"):
+        ArucoConfig(dictionary=e["dictionary"], apriltag_min_contrast=1.5)
