@@ -23,6 +23,7 @@ gives two contours, one each side. Frames are built lazily, when the tracker loa
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -90,12 +91,29 @@ def pixel_events(
     return pts, cnt[nz].astype(np.float64), tsum[nz] / cnt[nz]
 
 
+class DenseEvents(NamedTuple):
+    """Events per pixel (H x W float64) and the sum of their times relative to ``t_ref`` (H x W float64)."""
+
+    counts: np.ndarray
+    tsum: np.ndarray
+    t_ref: float
+
+
+def dense_events(events: np.ndarray, sensor_size: tuple[int, int], t_ref: float = 0.0) -> DenseEvents:
+    w, h = sensor_size
+    idx = events["y"].astype(np.int64) * w + events["x"]
+    cnt = np.bincount(idx, minlength=w * h).astype(np.float64).reshape(h, w)
+    tsum = np.bincount(idx, events["t"] - t_ref, minlength=w * h).reshape(h, w)  # relative: well scaled
+    return DenseEvents(cnt, tsum, float(t_ref))
+
+
 def centre_line_points(
-    events: np.ndarray,
+    events: np.ndarray | None,
     sensor_size: tuple[int, int],
     t_frame: float,
     extrapolation: float = 0.5,
     where: np.ndarray | None = None,
+    dense: DenseEvents | None = None,
 ) -> np.ndarray:
     """Model points from the events (``init.model: centre_line``): each pixel that fired, moved across its band of
     events onto the band's centre line and on along the band's normal to the frame time (N x 2, sub-pixel x y).
@@ -106,17 +124,16 @@ def centre_line_points(
     mean time)`` along ``n``, ``s`` the normal speed fitted to the pixels' positions against their mean event times
     (the same half speed as :func:`refine_corner_lines`: the window's ends inflate the fit), at most LINE_MAX_SHIFT
     px. A pixel with fewer than three fired neighbours stays where it is. ``where`` (H x W bool): only the fired
-    pixels there (the patches of the corners) are computed and returned."""
+    pixels there (the patches of the corners) are computed and returned. ``dense``: :func:`dense_events` of the
+    events, if already at hand (then ``events`` is not read)."""
     w, h = sensor_size
-    idx = events["y"].astype(np.int64) * w + events["x"]
-    cnt = np.bincount(idx, minlength=w * h).astype(np.float64)
-    tsum = np.bincount(
-        idx, events["t"] - t_frame, minlength=w * h
-    )  # times relative to the frame: well scaled
+    if dense is None:
+        dense = dense_events(events, sensor_size, t_frame)
+    cnt = dense.counts
     fired = cnt > 0
-    tm = np.divide(tsum, cnt, out=np.zeros(w * h), where=fired)
-    cnt, tm = cnt.reshape(h, w), tm.reshape(h, w)
-    ys, xs = np.nonzero(fired.reshape(h, w) if where is None else fired.reshape(h, w) & where)
+    # mean event time of each pixel, relative to the frame time
+    tm = np.divide(dense.tsum, cnt, out=np.zeros((h, w)), where=fired) + (dense.t_ref - t_frame)
+    ys, xs = np.nonzero(fired if where is None else fired & where)
     if not len(xs):
         return np.zeros((0, 2))
     m = {k: np.zeros(len(xs)) for k in ("w", "x", "y", "xx", "yy", "xy", "t", "tt", "xt", "yt", "n")}
@@ -155,6 +172,10 @@ def centre_line_points(
     return np.column_stack([xs + along * nx, ys + along * ny])
 
 
+_PREV_BIN = (np.arange(36) - 1) % 36
+_NEXT_BIN = (np.arange(36) + 1) % 36
+
+
 def _arm_directions(rel: np.ndarray, weight: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """The two strongest directions (unit vectors) of the pixels around a corner, from a weighted histogram of their
     angles (10 degree bins, smoothed), at least LINE_MIN_ANGLE apart; None when the second is weak (< 0.3 of the
@@ -162,7 +183,7 @@ def _arm_directions(rel: np.ndarray, weight: np.ndarray) -> tuple[np.ndarray, np
     nb = 36
     theta = np.arctan2(rel[:, 1], rel[:, 0]) % (2 * np.pi)
     hist = np.bincount(np.minimum((theta / (2 * np.pi) * nb).astype(np.int64), nb - 1), weight, minlength=nb)
-    hist = hist + 0.5 * np.roll(hist, 1) + 0.5 * np.roll(hist, -1)
+    hist = hist + 0.5 * (hist[_PREV_BIN] + hist[_NEXT_BIN])  # circular smoothing
     order = np.argsort(-hist, kind="stable")
     first = order[0]
     for b in order[1:]:
@@ -244,18 +265,34 @@ def refine_corner_lines(
 
 def refine_corners(
     corners: np.ndarray,
-    events: np.ndarray,
+    events: np.ndarray | None,
     sensor_size: tuple[int, int],
     t_frame: float,
     extrapolation: float,
+    limit: int | None = None,
+    dense: DenseEvents | None = None,
 ) -> np.ndarray:
-    """:func:`refine_corner_lines` for each corner (K x 2): the refined corners, the others dropped."""
-    pts, counts, times = pixel_events(events, sensor_size)
-    out = []
+    """:func:`refine_corner_lines` for each corner (K x 2) in order: the refined corners, the others dropped; at most
+    ``limit`` of them (the corners after the ``limit``-th refined one are not tried). ``dense``: :func:`dense_events`
+    of the events, if already at hand (then ``events`` is not read)."""
+    w, h = sensor_size
+    if dense is None:
+        dense = dense_events(events, sensor_size, t_frame)
+    cnt, tsum = dense.counts, dense.tsum
+    t_rel = t_frame - dense.t_ref
+    out: list[np.ndarray] = []
     r = LINE_RADIUS + LINE_MAX_SHIFT + 1
     for c in np.asarray(corners, dtype=np.float64).reshape(-1, 2):
-        near = (np.abs(pts[:, 0] - c[0]) <= r) & (np.abs(pts[:, 1] - c[1]) <= r)
-        v = refine_corner_lines(c, pts[near], counts[near], times[near], t_frame, extrapolation)
+        if limit is not None and len(out) >= limit:
+            break
+        # the fired pixels within r px (each axis) of the corner, read from a crop of the count image
+        x0, x1 = max(int(np.ceil(c[0] - r)), 0), min(int(np.floor(c[0] + r)) + 1, w)
+        y0, y1 = max(int(np.ceil(c[1] - r)), 0), min(int(np.floor(c[1] + r)) + 1, h)
+        ys, xs = np.nonzero(cnt[y0:y1, x0:x1])
+        ys, xs = ys + y0, xs + x0
+        n = cnt[ys, xs]
+        pts = np.column_stack([xs, ys]).astype(np.float64)
+        v = refine_corner_lines(c, pts, n, tsum[ys, xs] / n, t_rel, extrapolation)
         if v is not None:
             out.append(v)
     return np.array(out, dtype=np.float64).reshape(-1, 2)
@@ -283,13 +320,14 @@ class EventBuiltFrame:
 
     def detect(self, image: np.ndarray, cfg: DetectionConfig, border_margin: int = 0) -> Detection:
         """Features on this frame: Shi-Tomasi corners of the built image (§3.2), refined on two fitted arms with
-        ``init.corners: lines``, with, for ``init.model: events``, the pixels that fired in the window as each patch's
-        model points (else Canny edges, as for APS frames)."""
+        ``init.corners: lines``, and as each patch's model points the fired pixels moved onto the centre lines of
+        their bands (``init.model: centre_line``), the fired pixels as they are (``events``) or Canny edges of the
+        built image, as for APS frames (``edges``)."""
         if self.cfg.model == "edges":
             det = detect_features(image, cfg, border_margin)
             if self.cfg.corners != "lines":
                 return det
-            corners = self._refine(det.all_corners)
+            corners = self._refine(det.all_corners, dense_events(self.window(), self.sensor_size, self.t))
             keep, models = [], []
             for i, c in enumerate(corners):
                 m = patch_points(det.edges, c, cfg.half)
@@ -298,14 +336,15 @@ class EventBuiltFrame:
                     models.append(m)
             return Detection(corners[keep].reshape(-1, 2), models, det.edges, det.all_corners, det.gray)
         gray = to_gray(image)
+        dense = dense_events(self.window(), self.sensor_size, self.t)  # once for corners and model points
         if self.cfg.corners == "lines":  # candidates beyond max_corners stand in for the corners dropped
             more = replace(cfg, max_corners=cfg.max_corners * self.cfg.corner_candidates)
-            corners = self._refine(detect_corners(gray, more, cfg.half + 1 + border_margin))[
-                : cfg.max_corners
-            ]
+            corners = self._refine(
+                detect_corners(gray, more, cfg.half + 1 + border_margin), dense, cfg.max_corners
+            )
         else:
             corners = detect_corners(gray, cfg, cfg.half + 1 + border_margin)
-        fired = (event_count_image(self.window(), self.sensor_size) > 0).astype(np.uint8)
+        fired = (dense.counts > 0).astype(np.uint8)
         if self.cfg.model == "centre_line":
             where = np.zeros(fired.shape, bool)
             for c in corners:
@@ -314,7 +353,7 @@ class EventBuiltFrame:
                     max(cy - cfg.half, 0) : cy + cfg.half + 1, max(cx - cfg.half, 0) : cx + cfg.half + 1
                 ] = True
             pts = centre_line_points(
-                self.window(), self.sensor_size, self.t, self.cfg.corner_extrapolation, where
+                None, self.sensor_size, self.t, self.cfg.corner_extrapolation, where, dense
             )
         keep, models = [], []
         for i, c in enumerate(corners):
@@ -328,8 +367,10 @@ class EventBuiltFrame:
                 models.append(m)
         return Detection(corners[keep].reshape(-1, 2), models, fired, corners, gray)
 
-    def _refine(self, corners: np.ndarray) -> np.ndarray:
-        return refine_corners(corners, self.window(), self.sensor_size, self.t, self.cfg.corner_extrapolation)
+    def _refine(self, corners: np.ndarray, dense: DenseEvents, limit: int | None = None) -> np.ndarray:
+        return refine_corners(
+            corners, None, self.sensor_size, self.t, self.cfg.corner_extrapolation, limit, dense
+        )
 
     def load(self) -> np.ndarray:
         ev = self.window()
@@ -357,9 +398,11 @@ def event_frames(events: np.ndarray, sensor_size: tuple[int, int], cfg: InitConf
 
 
 __all__ = [
+    "DenseEvents",
     "EventBuiltFrame",
     "accumulate_image",
     "centre_line_points",
+    "dense_events",
     "event_count_image",
     "event_frames",
     "pixel_events",
