@@ -14,12 +14,13 @@ distance; fitness = matched / data points, rmse over the matched ones; each iter
 current correspondences, re-matches, and stops when both fitness and rmse change by less than their relative
 criteria, or after ``max_iterations``. In rigid mode the update is open3d's (Umeyama without scale, in the plane: the
 orthogonal fit, a reflection when the cross-covariance has a negative determinant beyond rounding, below
--:data:`REFLECTION_DET` times its squared norm; a reflected result is rejected as mirrored, as for open3d, whose SVD
-flips the plane in the same case); in translation mode it is the mean offset. When the cross-covariance is singular
-to rounding (one or two matched pairs, or matched points exactly on one line) a rotation and a reflection fit equally
-well and open3d returns either, depending on rounding; this backend takes the rotation. Model points on the pixel
-lattice (the paper's) carry the offsets of :func:`tracker.registration.tie_break`, so that their cross-covariances
-are not singular to rounding and no event pixel is as far from two of them. Two shortcuts leave the result unchanged: the
+-:data:`~tracker.registration.SINGULAR_DET` times its squared norm; a reflected result is rejected as mirrored, as
+for open3d, whose SVD flips the plane in the same case); in translation mode it is the mean offset. A rigid
+registration whose first correspondences have a cross-covariance singular to rounding fails in every backend
+(:func:`tracker.registration.singular_start`: open3d would return a rotation or a reflection by rounding); should a
+later iteration meet one, this backend takes the rotation. Model points on the pixel lattice (the paper's) carry the
+offsets of :func:`tracker.registration.tie_break`, so that no event pixel is as far from two of them and matches on
+one pixel row are not singular. Two shortcuts leave the result unchanged: the
 data-point filter's nearest model points are the first correspondences (the ICP starts at the identity), and when an
 iteration keeps every correspondence the next update would be the identity, so that last pass is not run.
 """
@@ -35,6 +36,7 @@ from tracker.config import IcpConfig, TrackingConfig
 from tracker.discard import Discarded, apply_discard, move_and_discard_arrays, rule_args
 from tracker.registration import (
     COLLINEAR_VAR,
+    SINGULAR_DET,
     BatchRegistration,
     Feature,
     FeatureBank,
@@ -43,9 +45,6 @@ from tracker.registration import (
 
 CELL = 1.0  # px, side of the candidate-grid cells (smaller: fewer candidates per cell, more cells to build)
 _EPS = 1e-9  # px, slack of the data-point filter, as the reference backend's cKDTree bound
-# a determinant of the cross-covariance below -REFLECTION_DET x its squared norm is negative beyond rounding (the
-# lattice offsets of tracker.registration.tie_break give nearly collinear matches about 1e-10)
-REFLECTION_DET = 1e-13
 
 
 @njit(cache=True)
@@ -172,24 +171,32 @@ def _collinear(sx, sy, n):
 
 
 @njit(cache=True)
-def _few_models(jm, cxy, n):
-    """:func:`tracker.registration.few_models` of the first correspondences ``jm`` (candidate indices, -1: none)
-    of n data points: True when they name fewer than three distinct model points."""
-    ax = ay = bx = by = np.nan
+def _singular_start(sx, sy, jm, cxy, n, o0, o1):
+    """:func:`tracker.registration.singular_start` of the first correspondences ``jm`` (candidate indices, -1:
+    none) of the n data points, about the means of the matched points (relative to the grid origin o0, o1)."""
+    nc = 0
+    xm0 = xm1 = qm0 = qm1 = 0.0
     for i in range(n):
-        j = jm[i]
-        if j < 0:
-            continue
-        x, y = cxy[j, 0], cxy[j, 1]
-        if np.isnan(ax):
-            ax, ay = x, y
-        elif x == ax and y == ay:
-            continue
-        elif np.isnan(bx):
-            bx, by = x, y
-        elif not (x == bx and y == by):
-            return False
-    return True
+        if jm[i] >= 0:
+            nc += 1
+            xm0 += sx[i] - o0
+            xm1 += sy[i] - o1
+            qm0 += cxy[jm[i], 0] - o0
+            qm1 += cxy[jm[i], 1] - o1
+    if nc == 0:
+        return True
+    xm0, xm1, qm0, qm1 = xm0 / nc, xm1 / nc, qm0 / nc, qm1 / nc
+    m00 = m01 = m10 = m11 = 0.0
+    for i in range(n):
+        if jm[i] >= 0:
+            dx0, dx1 = sx[i] - o0 - xm0, sy[i] - o1 - xm1
+            dq0, dq1 = cxy[jm[i], 0] - o0 - qm0, cxy[jm[i], 1] - o1 - qm1
+            m00 += dq0 * dx0
+            m01 += dq0 * dx1
+            m10 += dq1 * dx0
+            m11 += dq1 * dx1
+    scale = m00 * m00 + m01 * m01 + m10 * m10 + m11 * m11
+    return abs(m00 * m11 - m01 * m10) <= SINGULAR_DET * scale
 
 
 @njit(cache=True, inline="always")
@@ -261,7 +268,7 @@ def _icp(
                 m11 = acc[7] - nc * qm1 * xm1
                 det = m00 * m11 - m01 * m10
                 scale = m00 * m00 + m01 * m01 + m10 * m10 + m11 * m11
-                if det < -REFLECTION_DET * scale:  # a reflection fits strictly better: open3d picks it too
+                if det < -SINGULAR_DET * scale:  # a reflection fits strictly better: open3d picks it too
                     phi = np.arctan2(m01 + m10, m00 - m11)
                     c, sn = np.cos(phi), np.sin(phi)
                     u00, u01, u10, u11 = c, sn, sn, -c
@@ -347,7 +354,9 @@ def _register(image, centers, A, slots, half, rf2, rc2, max_iter, rel_fit, rel_r
                         jm[n] = -1
                     n += 1
         n_data[k] = n
-        if n < min_data or (not translation and (_collinear(sx, sy, n) or _few_models(jm, cxy, n))):
+        if n < min_data or (
+            not translation and (_collinear(sx, sy, n) or _singular_start(sx, sy, jm, cxy, n, o0, o1))
+        ):
             continue
         # §3.3.2: ICP from the identity, data points onto model points
         fitness = nc / n

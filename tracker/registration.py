@@ -67,18 +67,29 @@ def collinear(pts: np.ndarray) -> bool:
     return lam / n <= COLLINEAR_VAR
 
 
-def few_models(data: np.ndarray, model: np.ndarray, max_distance: float) -> bool:
-    """True when the first correspondences of ICP from the identity (each data point's nearest model point, closer
-    than ``max_distance``) name fewer than three distinct model points.
+#: a cross-covariance whose |determinant| is at most this times its squared norm is singular to rounding
+SINGULAR_DET = 1e-12
 
-    Their cross-covariance is then singular (one or two model points), and a rotation and a reflection fit equally
-    well: open3d returns either, depending on rounding (a reflection is rejected as mirrored), so the backends would
-    part ways on the same data. A rigid registration with such first correspondences is counted as failed, like
-    collinear data points, by every backend."""
+
+def singular_start(data: np.ndarray, model: np.ndarray, max_distance: float) -> bool:
+    """True when the cross-covariance of ICP's first correspondences (from the identity: each data point and its
+    nearest model point closer than ``max_distance``) is singular to rounding (|det| <= :data:`SINGULAR_DET` times
+    its squared norm), computed about the means of the matched points.
+
+    A rotation and a reflection then fit equally well and open3d returns either, depending on the rounding of its
+    SVD (a reflection is rejected as mirrored), so the backends would part ways on the same data: one or two
+    distinct model points matched, or event pixels in a symmetric arrangement (e.g. a parallelogram of four pixels
+    whose middle two share a model point). A rigid registration that starts so is counted as failed, like collinear
+    data points, by every backend."""
     if len(data) == 0 or len(model) == 0:
         return True
     d, idx = cKDTree(model).query(data, k=1, distance_upper_bound=max_distance)
-    return len(np.unique(idx[d < max_distance])) < 3
+    ok = d < max_distance
+    if not ok.any():
+        return True
+    x, q = data[ok], model[idx[ok]]
+    m = (q - q.mean(axis=0)).T @ (x - x.mean(axis=0))
+    return abs(m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0]) <= SINGULAR_DET * float((m * m).sum())
 
 
 def _to3(p: np.ndarray) -> np.ndarray:
@@ -207,7 +218,7 @@ def register_per_feature(
         data = data_points(event_image, f, half, tracking.max_model_distance)
         rigid = icp.transform == "rigid"
         if len(data) < tracking.min_data_points or (
-            rigid and (collinear(data) or few_models(data, f.model, icp.max_correspondence_distance))
+            rigid and (collinear(data) or singular_start(data, f.model, icp.max_correspondence_distance))
         ):
             out.append(Registration(IDENTITY, len(data), False, 0.0, 0.0))
             continue

@@ -10,6 +10,7 @@ from tracker import fast
 from tracker.config import preset
 from tracker.pipeline import ArrayFrame, ListFrameSource, track_events
 from tracker.registration import (
+    SINGULAR_DET,
     TIE_BREAK_PX,
     FeatureBank,
     register_bank_per_feature,
@@ -71,7 +72,7 @@ def test_matches_on_one_row_no_longer_have_a_singular_cross_covariance():
     for model, singular in ((q, True), (tie_break(q), False)):
         m = (model - model.mean(0)).T @ (x - x.mean(0))
         rel = abs(np.linalg.det(m)) / (m**2).sum()
-        assert (rel < 1e-15) if singular else (rel > 100 * fast.REFLECTION_DET)
+        assert (rel < 1e-15) if singular else (rel > 10 * SINGULAR_DET)
 
 
 def _bank(models, centers):
@@ -145,23 +146,37 @@ def test_the_paper_preset_gives_the_same_tracks_on_both_backends(shapes_6dof_sho
     assert runs[0].stats["dropped"] == runs[1].stats["dropped"]
 
 
-def test_first_correspondences_on_two_model_points_fail_a_rigid_registration_in_every_backend():
-    """Three data points whose nearest model points are only two (the case open3d answered with a rotation or a
-    reflection by rounding): a failed rigid registration in every backend; a translation still registers."""
-    from tracker.config import IcpConfig, TrackingConfig
-    from tracker.registration import few_models, register_numpy
+LATTICE_MODEL = [(20.0, 20.0), (20.0, 26.0), (26.0, 20.0), (14.0, 14.0)]
+SUBPIXEL_MODEL = [(18.5, 18.5), (22.5, 22.5), (20.7, 20.4), (26.0, 18.0)]
 
-    model = np.array([[20.0, 20.0], [20.0, 26.0], [26.0, 20.0], [14.0, 14.0]])
-    img = np.zeros((40, 40), np.uint8)
-    img[[19, 21, 26], [20, 20, 21]] = 255  # (20, 19) and (20, 21) -> model 0; (21, 26) -> model 1
-    data = np.array([[20.0, 19.0], [20.0, 21.0], [21.0, 26.0]])
-    assert few_models(data, tie_break(model), 3.0)
-    assert not few_models(np.vstack([data, [[25.0, 20.0]]]), tie_break(model), 3.0)
+
+@pytest.mark.parametrize(
+    "model, pixels, extra",
+    [
+        # (20, 19) and (20, 21) -> model point 0, (21, 26) -> 1: two model points
+        (LATTICE_MODEL, [(20, 19), (20, 21), (21, 26)], (25, 20)),
+        # three model points, but a parallelogram of pixels whose middle two share one
+        (SUBPIXEL_MODEL, [(19, 19), (21, 20), (20, 21), (22, 22)], (25, 18)),
+    ],
+)
+def test_a_singular_start_fails_a_rigid_registration_in_every_backend(model, pixels, extra):
+    """Data points whose first cross-covariance is singular (the cases open3d answered with a rotation or a
+    reflection by rounding): a failed rigid registration in open3d, numpy and fast; a translation still registers;
+    one more data point on another model point and the start is regular."""
+    from tracker.config import IcpConfig, TrackingConfig
+    from tracker.registration import register_numpy, singular_start
+
+    model = np.array(model)
     tr, rigid = TrackingConfig(), IcpConfig()
-    args = (img, _bank([model], [(20.0, 20.0)]), 9, tr)
-    for reg in (register_open3d, register_numpy):
-        r = register_bank_per_feature(*args, rigid, reg)
-        assert r.n_data[0] == 3 and not r.ok[0]
-    r = fast.register_fast_bank(*args, rigid)
-    assert r.n_data[0] == 3 and not r.ok[0]
-    assert fast.register_fast_bank(*args, IcpConfig(transform="translation")).ok[0]
+    for px, singular in ((pixels, True), (pixels + [extra], False)):
+        data = np.array(px, float)
+        img = np.zeros((40, 40), np.uint8)
+        img[data[:, 1].astype(int), data[:, 0].astype(int)] = 255
+        assert singular_start(data, tie_break(model), 3.0) == singular
+        args = (img, _bank([model], [(20.0, 20.0)]), 9, tr)
+        for reg in (register_open3d, register_numpy):
+            r = register_bank_per_feature(*args, rigid, reg)
+            assert r.n_data[0] == len(data) and r.ok[0] != singular
+        r = fast.register_fast_bank(*args, rigid)
+        assert r.n_data[0] == len(data) and r.ok[0] != singular
+        assert fast.register_fast_bank(*args, IcpConfig(transform="translation")).ok[0]
