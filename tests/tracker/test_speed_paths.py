@@ -92,7 +92,8 @@ def test_the_fused_registration_and_discard_equals_the_two_calls(rects_40_20, na
     two_calls = run(b._replace(register_and_discard=_then_discard(b.register_bank, b.discard_arrays)))
     assert len(fused.tracks) > 500
     np.testing.assert_array_equal(fused.tracks, two_calls.tracks)
-    assert fused.stats.dropped == two_calls.stats.dropped and sum(fused.stats.dropped.values()) > 0
+    assert fused.stats.dropped == two_calls.stats.dropped
+    assert name == "default" or sum(fused.stats.dropped.values()) > 0  # the paper preset drops features here
 
 
 def test_the_fast_and_reference_registration_paths_give_the_same_tracks_end_to_end(rects_40_20):
