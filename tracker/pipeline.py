@@ -88,6 +88,8 @@ class TrackerStats:
     frames_skipped: int = 0  # intensity frames whose detection gave too few features (§3.4)
     features_detected: list[int] = field(default_factory=list)
     dropped: dict[str, int] = field(default_factory=lambda: {"border": 0, "data_points": 0, "step": 0})
+    # wall seconds per stage; "registration" includes the §3.4 discard of the same event frame (one compiled call
+    # with the fast backend)
     seconds: dict[str, float] = field(
         default_factory=lambda: {"binning": 0.0, "detection": 0.0, "registration": 0.0}
     )
