@@ -29,6 +29,10 @@ wall clock also counts the time other processes hold the core) and wall time. ``
 events/s over the floor's, each the median of ``--repeats`` runs, for the ``default`` preset (``fast`` backend) and the
 paper preset on the ``fast`` backend; the load average is printed with them.
 
+``--profile`` prints, for the default and paper presets on the fast backend, the compiled registration replayed
+alone per event frame (whole kernel, data points only, an empty call), the reinitialisations' cost, and a cProfile of
+one run, then stops.
+
 **Backend agreement** (``paper_agree_*``): the paper preset exactly (integer corners and model points), open3d against
 fast, compared row by row by id and time: the same set of (id, t) rows, and the mean and largest distance over them.
 """
@@ -192,6 +196,69 @@ def floor_and_trackers(events, frames, sensor_size, gt, duration: float, repeats
     return out
 
 
+def _replay(kernel, calls, edit=None) -> float:
+    """CPU seconds per call of ``kernel`` over recorded argument lists (best of three), ``edit`` applied to each."""
+    best = float("inf")
+    for _ in range(3):
+        c0 = time.process_time()
+        for args in calls:
+            kernel(*(edit(list(args)) if edit else args))
+        best = min(best, time.process_time() - c0)
+    return best / max(len(calls), 1)
+
+
+def profile_stages(events, frames, sensor_size, name: str = "default") -> None:
+    """cProfile of one run of the fast tracker (preset ``name``), then its compiled registration replayed alone per
+    event frame: the whole kernel, data points only (ICP skipped), and an empty call (dispatch); reinitialisation
+    (detection, adoption and the search grids) timed around its calls. CPU time."""
+    import cProfile
+    import pstats
+
+    from tracker import fast
+    from tracker.config import preset
+    from tracker.pipeline import ArrayFrame, ListFrameSource, Tracker, track_events
+
+    cfg = replace(preset(name), backend="fast")
+    src = lambda: ListFrameSource([ArrayFrame(t, i) for t, i in frames])  # noqa: E731
+    calls, spent = [], {"adopt": 0.0, "grids": 0.0}
+    kernel, build, adopt = fast._register_discard, fast._build_index, Tracker._adopt
+
+    def timed(key, f):
+        def g(*a, **k):
+            c0 = time.process_time()
+            out = f(*a, **k)
+            spent[key] += time.process_time() - c0
+            return out
+
+        return g
+
+    fast._register_discard = lambda *a: calls.append(a) or kernel(*a)
+    fast._build_index, Tracker._adopt = timed("grids", build), timed("adopt", adopt)
+    try:
+        res = track_events(events, src(), sensor_size, cfg)
+    finally:
+        fast._register_discard, fast._build_index, Tracker._adopt = kernel, build, adopt
+    n = len(calls)
+    k = sum(len(a[1]) for a in calls)
+    full = _replay(kernel, calls)
+    data_only = _replay(
+        kernel, calls, lambda a: a[:12] + [10**9] + a[13:]
+    )  # min_data: no feature reaches ICP
+    empty = _replay(kernel, calls[:200], lambda a: [a[0], a[1][:0], a[2][:0], a[3][:0], a[4][:0]] + a[5:])
+    print(
+        f"[profile {name}] {n} event frames, {k / max(n, 1):.1f} live features per frame; compiled registration "
+        f"{1e6 * full:.1f} us per frame ({1e6 * full * n / max(k, 1):.2f} us per feature): data points "
+        f"{1e6 * (data_only - empty):.1f} us, ICP {1e6 * (full - data_only):.1f} us, dispatch {1e6 * empty:.1f} us; "
+        f"{res.stats['initialisations']} (re)initialisations: detection {res.stats['seconds']['detection']:.3f} s "
+        f"wall, adoption {spent['adopt']:.3f} s CPU (search grids {spent['grids']:.3f} s)"
+    )
+    prof = cProfile.Profile()
+    prof.enable()
+    track_events(events, src(), sensor_size, cfg)
+    prof.disable()
+    pstats.Stats(prof).sort_stats("tottime").print_stats(12)
+
+
 def run(cfg, events, frames, sensor_size, gt, duration: float) -> dict:
     from tracker.metrics import evaluate_tracks
     from tracker.pipeline import ArrayFrame, ListFrameSource, track_events
@@ -262,6 +329,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-paper-int", action="store_true", help="skip the run on integer model points")
     ap.add_argument("--no-rigid", action="store_true", help="skip the open3d/fast run with --set")
     ap.add_argument("--repeats", type=int, default=3, help="tracker runs per preset against the floor")
+    ap.add_argument("--profile", action="store_true", help="profile the fast tracker's stages, then stop")
     args = ap.parse_args(argv)
 
     import open3d as o3d
@@ -286,6 +354,10 @@ def main(argv: list[str] | None = None) -> int:
         track_events(warm, ListFrameSource([ArrayFrame(t, i) for t, i in frames]), ds.sensor_size,
                      replace(preset("paper"), backend=be))  # fmt: skip
 
+    if args.profile:
+        for name in ("default", "paper"):
+            profile_stages(events, frames, ds.sensor_size, name)
+        return 0
     out = floor_and_trackers(events, frames, ds.sensor_size, gt, duration, args.repeats)
     if not args.no_rigid:
         cfg = apply_overrides(preset("paper"), parse_set(args.set))

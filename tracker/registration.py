@@ -310,7 +310,10 @@ class FeatureBank:
         """Append new features (their models in the current frame, lattice points offset by :func:`tie_break`); the
         storage is compacted to the live ones."""
         old = [self.points[self.offsets[s] : self.offsets[s + 1]] for s in self.slots]
-        stored = old + [tie_break(m) for m in models]  # ties between backends broken the same way
+        new = [np.asarray(m, dtype=np.float64).reshape(-1, 2) for m in models]
+        if new:  # ties between backends broken the same way; one call for all new models
+            new = np.split(tie_break(np.concatenate(new)), np.cumsum([len(m) for m in new])[:-1])
+        stored = old + list(new)
         sizes = np.array([len(m) for m in stored], dtype=np.int64)
         self.offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
         self.points = np.ascontiguousarray(np.concatenate(stored)) if stored else np.zeros((0, 2))
