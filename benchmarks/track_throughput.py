@@ -250,7 +250,7 @@ def profile_stages(events, frames, sensor_size, name: str = "default") -> None:
         f"{1e6 * full:.1f} us per frame ({1e6 * full * n / max(k, 1):.2f} us per feature): data points "
         f"{1e6 * (data_only - empty):.1f} us, ICP {1e6 * (full - data_only):.1f} us, dispatch {1e6 * empty:.1f} us; "
         f"{res.stats['initialisations']} (re)initialisations: detection {res.stats['seconds']['detection']:.3f} s "
-        f"wall, adoption {spent['adopt']:.3f} s CPU (search grids {spent['grids']:.3f} s)"
+        f"wall, adoption {spent['adopt']:.3f} s CPU, search grids {spent['grids']:.3f} s CPU"
     )
     prof = cProfile.Profile()
     prof.enable()
