@@ -399,8 +399,7 @@ def ratio(a: float, b: float) -> str:
     return f"{a / b:.2f}" if b else ("1.00" if a == b else "inf")
 
 
-def report(ids: dict, poses: dict, arm: dict, t: dict) -> dict:
-    c = ids["counts"]
+def report_ids(c: dict) -> None:
     print("== id sets (real images, right dictionary)      ours    OpenCV  ratio")
     lines = [
         ("exact id sets, defaults", c["exact_ours"], c["exact_ocv"]),
@@ -419,6 +418,11 @@ def report(ids: dict, poses: dict, arm: dict, t: dict) -> dict:
         f"at its own settings (full resolution) {c.get('apriltag_library', 0)}; the same ids on "
         f"{c.get('apriltag_same_as_library', 0)} of {c.get('apriltag_images', 0)}"
     )
+
+
+def report(ids: dict, poses: dict, arm: dict, t: dict) -> dict:
+    c = ids["counts"]
+    report_ids(c)
     so, sc, s4 = pose_stats(poses["ours"]), pose_stats(poses["ocv"]), pose_stats(poses["corners"])
     print("== board-image poses, real calibrations (each marker vs the board's pose)")
     print(f"{'':46s} {'ours':>8s}  {'OpenCV':>8s}  ratio  {'ours, 4 corners':>15s}")

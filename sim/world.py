@@ -67,6 +67,25 @@ def world_spec_from_source(source: str, seed: int = 0) -> WorldSpec:
     return random_world_spec(seed, family) if family is not None else load_world_spec(source)
 
 
+def _connect(pb, gui: bool, bounds) -> int:
+    """A new pybullet physics client (GUI or DIRECT), reset, with gravity and the physics step set."""
+    client = pb.connect(pb.GUI if gui else pb.DIRECT)
+    pb.resetSimulation(physicsClientId=client)
+    pb.setGravity(0, 0, -9.81, physicsClientId=client)
+    pb.setPhysicsEngineParameter(fixedTimeStep=1.0 / PHYSICS_HZ, physicsClientId=client)
+    if gui:
+        pb.configureDebugVisualizer(pb.COV_ENABLE_GUI, 0, physicsClientId=client)
+        xmin, ymin, xmax, ymax = bounds
+        pb.resetDebugVisualizerCamera(
+            max(xmax - xmin, ymax - ymin),
+            0,
+            -70,
+            [(xmin + xmax) / 2, (ymin + ymax) / 2, 0],
+            physicsClientId=client,
+        )
+    return client
+
+
 class World:
     """A running simulation. Use :meth:`step` to advance it and :meth:`close` (or ``with``) to end it.
 
@@ -101,21 +120,8 @@ class World:
         self.physics_hz = PHYSICS_HZ
         self._pb = pb
         self._tmp = tempfile.TemporaryDirectory(prefix="eventbot-sim-")
-        self.client = pb.connect(pb.GUI if gui else pb.DIRECT)
+        self.client = _connect(pb, gui, spec.bounds)
         self._closed = False
-        pb.resetSimulation(physicsClientId=self.client)
-        pb.setGravity(0, 0, -9.81, physicsClientId=self.client)
-        pb.setPhysicsEngineParameter(fixedTimeStep=1.0 / PHYSICS_HZ, physicsClientId=self.client)
-        if gui:
-            pb.configureDebugVisualizer(pb.COV_ENABLE_GUI, 0, physicsClientId=self.client)
-            xmin, ymin, xmax, ymax = spec.bounds
-            pb.resetDebugVisualizerCamera(
-                max(xmax - xmin, ymax - ymin),
-                0,
-                -70,
-                [(xmin + xmax) / 2, (ymin + ymax) / 2, 0],
-                physicsClientId=self.client,
-            )
         self.bounds = spec.bounds
         self._build_floor()
         for w in spec.walls:

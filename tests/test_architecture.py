@@ -210,6 +210,7 @@ def test_the_graph_reads_relative_and_lazy_imports(tmp_path):
 
 
 if __name__ == "__main__":
-    found = violations(Path(sys.argv[1]) if len(sys.argv) > 1 else ROOT)
+    tree = Path(sys.argv[1]) if len(sys.argv) > 1 else ROOT
+    found = violations(tree) + [f"function over 80 lines: {f}" for f in long_functions(tree)]
     print("\n".join(found) or "no violations")
     sys.exit(1 if found else 0)
