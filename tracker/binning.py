@@ -1,4 +1,5 @@
-"""Event binning (§3.1): events grouped by count or by duration into binary frames, 255 where any event fired."""
+"""Event binning (§3.1): events grouped by count or by duration into binary frames, 255 where any event fired; or
+by a count the tracker sets bin by bin (``adaptive``, §5: :mod:`tracker.adaptive`)."""
 
 from __future__ import annotations
 
@@ -58,6 +59,8 @@ class Binner:
         self._n_pending = 0
         self._bin_start: float | None = None
         self._index = 0
+        # the next bin's count in "adaptive" mode, set by the tracker
+        self.events_per_bin = cfg.events_per_bin
 
     def _make(self, ev: np.ndarray, t_start: float, t_end: float) -> EventFrame:
         t = 0.5 * (t_start + t_end) if self.cfg.timestamp == "mid" else t_end
@@ -85,6 +88,8 @@ class Binner:
             return []
         self._pending.append(events)
         self._n_pending += events.size
+        if self.cfg.mode == "adaptive":  # the frames are taken one at a time with next_frame
+            return []
         if self.cfg.mode == "count" and self._n_pending < self.cfg.events_per_bin:
             return []
         buf = np.concatenate(self._pending) if len(self._pending) > 1 else self._pending[0]
@@ -117,6 +122,20 @@ class Binner:
         self._pending = [rest] if rest.size else []
         self._n_pending = rest.size
         return frames
+
+    def next_frame(self) -> EventFrame | None:
+        """``adaptive`` mode: the next bin, of ``self.events_per_bin`` events, if that many are pending (else None),
+        so that each bin's size can follow the registrations of the one before."""
+        n = self.events_per_bin
+        if self._n_pending < n:
+            return None
+        if len(self._pending) > 1:
+            self._pending = [np.concatenate(self._pending)]
+        buf = self._pending[0]
+        ev, rest = buf[:n], buf[n:]
+        self._pending = [rest] if rest.size else []
+        self._n_pending = rest.size
+        return self._make(ev, float(ev["t"][0]), float(ev["t"][-1]))
 
     def flush(self) -> list[EventFrame]:
         """The last, incomplete bin (if it holds any event)."""

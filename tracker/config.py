@@ -27,16 +27,39 @@ MIN_BIN_DURATION = 1e-6  # s: the timestamp resolution of event cameras
 
 @dataclass(frozen=True)
 class BinningConfig:
-    mode: Literal["count", "duration"] = "count"  # §3.1: events grouped per interval
-    events_per_bin: int = 1000  # §4.1: "a bin of 1000 events was used" (shapes_6dof)
+    # §3.1: events grouped per interval; "adaptive" (§5, future work): a count set from the scene, the events the
+    # last registrations needed per pixel of apparent motion times adaptive_pixels (tracker.adaptive)
+    mode: Literal["count", "duration", "adaptive"] = "count"
+    # §4.1: "a bin of 1000 events was used" (shapes_6dof); "adaptive": the first bins' count
+    events_per_bin: int = 1000
     duration: float = 0.005  # seconds, for mode="duration" (not in the paper)
     timestamp: Literal["mid", "end"] = "mid"  # time given to a bin's tracks; the paper does not say
+    # px of apparent motion an adaptive bin aims at: 0.25 gives ~1100-1500 events on the synthetic presets, near the
+    # paper's 1000; 1 px gives ~5000 and loses features on shapes_rotation (docs/tracker.md)
+    adaptive_pixels: float = 0.25
+    adaptive_min_events: int = 300  # bounds of an adaptive bin
+    adaptive_max_events: int = 10000
+    adaptive_smoothing: float = 0.1  # weight of the newest estimate in the running one (0..1]
+    adaptive_window: int = 10  # event frames over which a feature's displacement is measured
 
     def __post_init__(self) -> None:
-        if self.mode not in ("count", "duration"):
-            raise ConfigError(f"binning.mode must be 'count' or 'duration', got {quote(self.mode)}")
+        if self.mode not in ("count", "duration", "adaptive"):
+            raise ConfigError(
+                f"binning.mode must be 'count', 'duration' or 'adaptive', got {quote(self.mode)}"
+            )
         if self.events_per_bin < 1:
             raise ConfigError(f"binning.events_per_bin must be >= 1, got {self.events_per_bin}")
+        if not self.adaptive_pixels > 0:
+            raise ConfigError(f"binning.adaptive_pixels must be > 0 px, got {self.adaptive_pixels}")
+        if not 1 <= self.adaptive_min_events <= self.adaptive_max_events:
+            raise ConfigError(
+                "binning.adaptive_min_events must be >= 1 and <= binning.adaptive_max_events, got "
+                f"{self.adaptive_min_events} and {self.adaptive_max_events}"
+            )
+        if self.adaptive_window < 1:
+            raise ConfigError(f"binning.adaptive_window must be >= 1, got {self.adaptive_window}")
+        if not 0 < self.adaptive_smoothing <= 1:
+            raise ConfigError(f"binning.adaptive_smoothing must be in (0, 1], got {self.adaptive_smoothing}")
         # event cameras stamp events in microseconds: a shorter bin holds at most one timestamp, and a run of them
         # costs a frame each (1e-12 s over a 0.1 s recording is 1e11 bins)
         if not self.duration >= MIN_BIN_DURATION:
@@ -98,6 +121,14 @@ class TrackingConfig:
     edge_distance: float = 0.0
     # px; a feature moved further than this by one ICP is dropped (0: no limit; not in the paper)
     max_step: float = 0.0
+    # §5 (future work): features whose patches overlap must move alike; one whose registered displacement in an
+    # event frame is further than overlap_tolerance px from the median of its group (itself and the live features
+    # whose patches overlap its own, at least overlap_min_neighbours of them) is dropped (tracker.overlap)
+    # (or, overlap_action "follow", moved by the group's median instead: re-registered with its neighbours)
+    overlap_check: bool = False
+    overlap_tolerance: float = 1.0
+    overlap_min_neighbours: int = 2
+    overlap_action: Literal["drop", "follow"] = "drop"
 
     def __post_init__(self) -> None:
         if not self.max_model_distance > 0:
@@ -106,6 +137,16 @@ class TrackingConfig:
             raise ConfigError(f"tracking.min_data_points must be >= 1, got {self.min_data_points}")
         if self.max_starved_frames < 0:
             raise ConfigError(f"tracking.max_starved_frames must be >= 0, got {self.max_starved_frames}")
+        if not self.overlap_tolerance > 0:
+            raise ConfigError(f"tracking.overlap_tolerance must be > 0 px, got {self.overlap_tolerance}")
+        if self.overlap_action not in ("drop", "follow"):
+            raise ConfigError(
+                f"tracking.overlap_action must be 'drop' or 'follow', got {quote(self.overlap_action)}"
+            )
+        if self.overlap_min_neighbours < 1:
+            raise ConfigError(
+                f"tracking.overlap_min_neighbours must be >= 1, got {self.overlap_min_neighbours}"
+            )
 
 
 @dataclass(frozen=True)

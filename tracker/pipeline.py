@@ -13,12 +13,14 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
+from tracker.adaptive import AdaptiveBinSize
 from tracker.backends import load_backend
 from tracker.binning import Binner, EventFrame
 from tracker.config import TrackerConfig
 from tracker.detection import detect_features
 from tracker.errors import TrackerError
 from tracker.events import EventFormatError, validate_events
+from tracker.overlap import group_offsets
 from tracker.registration import Feature, FeatureBank
 
 
@@ -87,7 +89,10 @@ class TrackerStats:
     initialisations: int = 0
     frames_skipped: int = 0  # intensity frames whose detection gave too few features (§3.4)
     features_detected: list[int] = field(default_factory=list)
-    dropped: dict[str, int] = field(default_factory=lambda: {"border": 0, "data_points": 0, "step": 0})
+    dropped: dict[str, int] = field(
+        default_factory=lambda: {"border": 0, "data_points": 0, "step": 0, "overlap": 0}
+    )
+    bin_events: list[int] = field(default_factory=list)  # events per bin, binning.mode "adaptive" only
     # wall seconds per stage; "registration" includes the §3.4 discard of the same event frame (one compiled call
     # with the fast backend)
     seconds: dict[str, float] = field(
@@ -106,9 +111,14 @@ class TrackerStats:
             "features_detected": self.features_detected,
             "features_total": int(sum(self.features_detected)),
             "dropped": dict(self.dropped),
+            **(self._bin_sizes() if self.bin_events else {}),
             "seconds": {k: round(v, 4) for k, v in self.seconds.items()},
             "events_per_second": (self.events / total) if total > 0 else None,
         }
+
+    def _bin_sizes(self) -> dict:
+        b = np.asarray(self.bin_events)
+        return {"bin_events": {"min": int(b.min()), "median": int(np.median(b)), "max": int(b.max())}}
 
 
 class Tracker:
@@ -122,6 +132,9 @@ class Tracker:
         self.binner = Binner(config.binning, sensor_size, self.backend.fill_frames)
         self.bank = FeatureBank()  # the live features, as arrays
         self.stats = TrackerStats()
+        self.adaptive = AdaptiveBinSize(config.binning) if config.binning.mode == "adaptive" else None
+        if self.adaptive is not None:
+            self.binner.events_per_bin = self.adaptive.size
         self._next_id = 0
         self._n_init = 0
         self._trigger_t: float | None = None  # time the next (re)initialisation is for
@@ -151,7 +164,22 @@ class Tracker:
         frames = self.binner.push(events)
         self.stats.seconds["binning"] += time.perf_counter() - t0
         self.stats.events += events.size
+        if self.adaptive is not None:
+            return self._step_adaptive()
         return [r for f in frames if (r := self._process(f)) is not None]
+
+    def _step_adaptive(self) -> list[FrameResult]:
+        """binning.mode "adaptive": one bin at a time, each sized from the registrations before it."""
+        out = []
+        while True:
+            t0 = time.perf_counter()
+            f = self.binner.next_frame()
+            self.stats.seconds["binning"] += time.perf_counter() - t0
+            if f is None:
+                return out
+            self.stats.bin_events.append(f.n_events)
+            if (r := self._process(f)) is not None:
+                out.append(r)
 
     def flush(self) -> list[FrameResult]:
         """Process the last, incomplete event frame."""
@@ -250,9 +278,13 @@ class Tracker:
         bank = self.bank
         # registration, then §3.4: discard features without enough data points, moved too far, or too close to the
         # border; the others move with their registration (the identity where it failed)
+        watch = self.adaptive is not None or cfg.tracking.overlap_check
+        before = (bank.ids, bank.centers) if watch else None
         gone = self.backend.register_and_discard(
             ef.image, bank, cfg.detection.half, cfg.tracking, cfg.icp, self.sensor_size
         )
+        if before is not None:
+            self._check_displacements(ef, *before)
         self.stats.seconds["registration"] += time.perf_counter() - t0
         if any(gone):
             for reason, n in zip(gone._fields, gone):
@@ -270,6 +302,40 @@ class Tracker:
                 bank.clear()
             reinit = self._try_initialise(ef.t_end) or reinit
         return FrameResult(ef, bank.ids, bank.centers, reinit)  # the bank replaces, never mutates, its arrays
+
+    def _check_displacements(self, ef: EventFrame, ids: np.ndarray, centers: np.ndarray) -> None:
+        """After an event frame's registration: the features' positions feed the adaptive bin size
+        (tracker.adaptive), and the displacements of those registered in it (survivors with data) the
+        overlapping-patch check (tracker.overlap)."""
+        bank, cfg = self.bank, self.config
+        if cfg.tracking.overlap_check:
+            self._overlap_check(ids, centers)
+        if self.adaptive is not None:
+            self.binner.events_per_bin = self.adaptive.update(ef.n_events, bank.ids, bank.centers)
+
+    def _overlap_check(self, ids: np.ndarray, centers: np.ndarray) -> None:
+        bank, t = self.bank, self.config.tracking
+        was = centers[np.isin(ids, bank.ids)]  # the bank keeps its order and adds no feature in registration
+        reg = np.flatnonzero(bank.starved == 0)
+        if len(reg) <= t.overlap_min_neighbours:
+            return
+        d = bank.centers[reg] - was[reg]
+        off, judged = group_offsets(was[reg], d, self.config.detection.patch_size, t.overlap_min_neighbours)
+        bad = judged & (np.hypot(off[:, 0], off[:, 1]) > t.overlap_tolerance)
+        if not bad.any():
+            return
+        self.stats.dropped["overlap"] += int(bad.sum())
+        if t.overlap_action == "drop":
+            drop = np.zeros(len(bank), dtype=bool)
+            drop[reg[bad]] = True
+            bank.keep(~drop)
+            return
+        # "follow": moved back onto its group's median displacement, the corner and the model's transform alike
+        fix = np.zeros((len(bank), 2))
+        fix[reg[bad]] = -off[bad]
+        A = bank.A.copy()  # the bank's arrays are replaced, never changed in place
+        A[:, :2, 2] += fix
+        bank.centers, bank.A = bank.centers + fix, A
 
 
 class TrackResult(NamedTuple):
