@@ -81,7 +81,8 @@ def check_out(
     return out
 
 
-def _pid_alive(pid: int) -> bool:
+def pid_alive(pid: int) -> bool:
+    """Whether a process ``pid`` exists (one of another user's counts)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -97,7 +98,7 @@ def _dead_run(p: Path, kind: str) -> bool:
         pid = int(p.name.rsplit(f".{kind}-", 1)[1].split("-")[0])
     except (IndexError, ValueError):
         return False
-    return pid != os.getpid() and not _pid_alive(pid)
+    return pid != os.getpid() and not pid_alive(pid)
 
 
 def _remove_stale(parent: Path, name: str) -> None:

@@ -26,6 +26,8 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from eventbot.run_folder import pid_alive
+
 PRELOAD = ("behaviors.batch.warm_up",)
 
 
@@ -124,16 +126,6 @@ def _watch(worker: int, fd: int | None) -> None:
     if fd is not None:
         select.select([fd], [], [])  # readable when the process has ended
     else:
-        while _exists(worker):
+        while pid_alive(worker):
             time.sleep(0.5)
     os.kill(os.getpid(), signal.SIGKILL)
-
-
-def _exists(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
