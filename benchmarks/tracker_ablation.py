@@ -1,7 +1,8 @@
 """What limits the paper's pipeline: the tracker on a synthetic sequence with exact ground truth, for the ``paper``
-preset, the ``default`` preset, and the paper preset with each of the default's changes alone.
+preset, the ``default`` preset, the paper preset with each of the default's changes alone, and the default with the
+paper's §5 proposals (adaptive binning, the overlapping-patch check) alone and together.
 
-    .venv/bin/python benchmarks/tracker_ablation.py [--preset shapes_6dof] [--duration 5] [--seed 0]
+    .venv/bin/python benchmarks/tracker_ablation.py [--preset shapes_6dof] [--duration 5] [--seed 0] [--rows default]
 
 Reuses (or generates) the sequence under out/bench/; prints a table of te_5 / age_5 / tracks per variant and, last,
 one JSON object with all rows.
@@ -25,7 +26,7 @@ from tracker.tracks import read_tracks  # noqa: E402
 
 
 def variants() -> dict[str, TrackerConfig]:
-    p = preset("paper")
+    p, d = preset("paper"), preset("default")
     return {
         "paper": p,
         "+translation ICP": replace(p, backend="numpy", icp=replace(p.icp, transform="translation")),
@@ -37,7 +38,13 @@ def variants() -> dict[str, TrackerConfig]:
             p, tracking=replace(p.tracking, max_starved_frames=3, max_step=4.0)
         ),
         "+keep survivors, next frame": replace(p, reinit=replace(p.reinit, keep_tracks=True, frame="next")),
-        "default": preset("default"),
+        "default": d,
+        # the paper's §5 proposals, on top of the default (off there: docs/tracker.md)
+        "default +adaptive binning": replace(d, binning=replace(d.binning, mode="adaptive")),
+        "default +overlap check": replace(d, tracking=replace(d.tracking, overlap_check=True)),
+        "default +both": replace(
+            d, binning=replace(d.binning, mode="adaptive"), tracking=replace(d.tracking, overlap_check=True)
+        ),
     }
 
 
@@ -46,6 +53,9 @@ def main() -> int:
     ap.add_argument("--preset", default="shapes_6dof")
     ap.add_argument("--duration", type=float, default=5.0)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--rows", nargs="+", metavar="NAME", help="only the variants whose name starts with one of these"
+    )
     args = ap.parse_args()
     seq = Path("out/bench") / f"{args.preset}_{args.duration:g}s_seed{args.seed}"
     if not (seq / "gt_tracks.txt").is_file():
@@ -57,6 +67,8 @@ def main() -> int:
     rows = {}
     print(f"{'variant':>32} {'te_5 px':>8} {'age_5':>6} {'tracks':>6} {'ev/s':>9}")
     for name, cfg in variants().items():
+        if args.rows and not name.startswith(tuple(args.rows)):
+            continue
         res = track_dataset(ds, cfg)
         s = evaluate_tracks(res.tracks, gt).summary()
         rows[name] = {

@@ -1,7 +1,7 @@
 """The tracker on real recordings (and on synthetic ones, as a control), scored against what each recording allows.
 
     .venv/bin/python benchmarks/tracker_real.py [FOLDER_OR_RECORDING ...] [--synthetic shapes_6dof]
-        [--duration 5] [--seed 0] [--preset default]
+        [--duration 5] [--seed 0] [--preset default] [--set binning.mode=adaptive ...]
 
 With no argument: the three recordings of ../shared/data/events_real plus the synthetic shapes_6dof (5 s, seed 0).
 
@@ -30,7 +30,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from tracker.config import preset  # noqa: E402
+from tracker.config import build_config, parse_set, preset  # noqa: E402
 from tracker.formats import load_dataset  # noqa: E402
 from tracker.gt_estimate import KltConfig, estimate_gt_tracks_klt  # noqa: E402
 from tracker.metrics import MetricsError, evaluate_tracks  # noqa: E402
@@ -165,6 +165,9 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=5.0)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--preset", default="default", help="tracker preset")
+    ap.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="config override (repeatable)"
+    )
     args = ap.parse_args()
     recs = list(args.recordings) or [p for p in sorted(REAL.iterdir()) if (p / "events.txt").is_file()]
     if args.synthetic:
@@ -174,7 +177,7 @@ def main() -> int:
 
             generate_sequence(args.synthetic, args.duration, args.seed, seq, progress=False)
         recs.append(seq)
-    base = preset(args.preset)
+    base = build_config(args.preset, overrides=parse_set(args.set)) if args.set else preset(args.preset)
     warm = load_dataset(recs[0])  # compile the kernels before anything is timed
     warm.events = warm.events[:20_000]
     run_one(warm, events_init(base))
@@ -191,7 +194,7 @@ def main() -> int:
                 f"{_fmt(r.get('age_5'), '6.3f'):>6} {_fmt(r['events_per_s'], '9.0f'):>9}  {r['against']}",
                 flush=True,
             )
-    print(json.dumps({"preset": args.preset, "rows": rows}, default=float))
+    print(json.dumps({"preset": args.preset, "set": args.set, "rows": rows}, default=float))
     return 0
 
 

@@ -34,7 +34,7 @@ class BinningConfig:
     events_per_bin: int = 1000
     duration: float = 0.005  # seconds, for mode="duration" (not in the paper)
     timestamp: Literal["mid", "end"] = "mid"  # time given to a bin's tracks; the paper does not say
-    # px of apparent motion an adaptive bin aims at: 0.25 gives ~1100-1500 events on the synthetic presets, near the
+    # px of apparent motion an adaptive bin aims at: 0.25 gives ~1000-1500 events on the synthetic presets, near the
     # paper's 1000; 1 px gives ~5000 and loses features on shapes_rotation (docs/tracker.md)
     adaptive_pixels: float = 0.25
     adaptive_min_events: int = 300  # bounds of an adaptive bin
