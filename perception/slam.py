@@ -175,6 +175,13 @@ def estimate_normals(points: np.ndarray, tree: cKDTree, k: int = 6) -> np.ndarra
     return vecs[:, :, 0]  # eigenvector of the smallest eigenvalue
 
 
+def orient_normals(points: np.ndarray, normals: np.ndarray, views: np.ndarray) -> np.ndarray:
+    """``normals`` flipped to point towards ``views`` (N x 2: where each point was seen from), the side of the
+    surface the lidar saw: the two faces of a thin wall then have opposite normals."""
+    flip = np.einsum("ij,ij->i", normals, views - points) < 0
+    return np.where(flip[:, None], -normals, normals)
+
+
 def _prior_offset(T: np.ndarray, init: np.ndarray) -> np.ndarray:
     """(x, y, yaw) of the current estimate ``T`` minus the prediction ``init`` (the prior's e)."""
     e = np.array([T[0, 2] - init[0, 2], T[1, 2] - init[1, 2], 0.0])
@@ -195,6 +202,7 @@ def icp_2d(
     prior_weight: float = 0.0,
     degeneracy_threshold: float = 0.0,
     remap_degenerate: bool = True,
+    oriented_normals: bool = False,
 ) -> IcpResult:
     """ICP of N x 2 ``source`` onto ``target``; the gate shrinks from max to min correspondence.
 
@@ -204,7 +212,10 @@ def icp_2d(
     (lidar noise / prior standard deviation)^2 per unit of the summed squared residuals.
     ``degeneracy_threshold`` > 0 (point-to-line only): the directions with fewer point-equivalents of
     information than that (see :class:`Degeneracy`) are found (``IcpResult.degeneracy``) and, with
-    ``remap_degenerate``, taken from ``init`` alone (solution remapping)."""
+    ``remap_degenerate``, taken from ``init`` alone (solution remapping).
+    ``oriented_normals`` (point-to-line only): the target normals point to the side their surface was seen from
+    (:func:`orient_normals`), and a correspondence whose normal faces away from the source's origin (the sensor,
+    at the current estimate) is dropped: the scan cannot see that face (the far side of a thin wall)."""
     T = np.eye(3) if init is None else np.asarray(init, dtype=np.float64).copy()
     T0 = T.copy()
     src = np.asarray(source, dtype=np.float64)
@@ -217,6 +228,9 @@ def icp_2d(
         moved = src @ T[:2, :2].T + T[:2, 2]
         d, idx = target_tree.query(moved, distance_upper_bound=gate)
         ok = np.isfinite(d)
+        if oriented_normals and target_normals is not None:
+            i = np.flatnonzero(ok)
+            ok[i] = np.einsum("ij,ij->i", target_normals[idx[i]], T[:2, 2] - target[idx[i]]) > 0
         frac = float(ok.mean())
         if ok.sum() < 3:
             break
@@ -274,6 +288,11 @@ class SlamConfig:
     max_correction_translation: float = 0.25  # m, reject corrections larger than this w.r.t. odometry
     max_correction_rotation: float = np.radians(10.0)
     min_range: float = 0.15  # m, returns closer than this are the robot itself
+    # point-to-line matches against normals oriented to the side they were seen from, dropping correspondences
+    # whose surface faces away from the lidar: a 10 cm wall's far face, in the map from the other corridor, is
+    # within the final gate of the near face's first returns after a fraction of a degree at 4-6 m, and pulled
+    # the heading while turning round a wall end in the mazes (docs/slam.md)
+    reject_back_faces: bool = True
     # Degeneracy-aware matching (Zhang, Kaess & Singh 2016, solution remapping): the directions of a match's
     # point-to-line Hessian with fewer point-equivalents of information than this (rotation as arc length at the
     # scan's RMS range) are unconstrained: the keyframe matches of the pose graph take them from the odometry
@@ -363,6 +382,18 @@ def _voxel_down(points: np.ndarray, voxel: float) -> np.ndarray:
     return points[np.sort(first)]
 
 
+def _points_and_views(keyframes, voxel: float) -> tuple[np.ndarray, np.ndarray]:
+    """The keyframes' points, one per voxel (the earliest observation kept), and where each was seen from."""
+    pts = [_voxel_down(k.points_map, voxel) for k in keyframes]
+    views = np.concatenate(
+        [np.broadcast_to(k.pose[:2], (len(p), 2)) for k, p in zip(keyframes, pts, strict=True)]
+    )
+    pts = np.concatenate(pts)
+    _, first = np.unique(np.floor(pts / voxel).astype(np.int64), axis=0, return_index=True)
+    first = np.sort(first)
+    return pts[first], views[first]
+
+
 def _transform(points: np.ndarray, pose) -> np.ndarray:
     return points @ se2_matrix(pose)[:2, :2].T + np.asarray(pose, dtype=np.float64)[:2]
 
@@ -408,6 +439,7 @@ class ScanMatchingSlam:
         self._tree: cKDTree | None = None
         self._target: np.ndarray | None = None
         self._map_points = np.zeros((0, 2))
+        self._map_views = np.zeros((0, 2))  # where each map point was seen from (its keyframe's position)
         self._normals: np.ndarray | None = None
         if self.config.metric not in ("point_to_point", "point_to_line"):
             raise SlamError(
@@ -515,6 +547,7 @@ class ScanMatchingSlam:
             prior_weight=c.prior_weight,
             degeneracy_threshold=c.degeneracy_threshold if c.metric == "point_to_line" else 0.0,
             remap_degenerate=c.degeneracy_remap,
+            oriented_normals=c.reject_back_faces and c.metric == "point_to_line",
         )
         n_deg = res.degeneracy.n_degenerate if res.degeneracy is not None else 0
         cand = se2_from_matrix(res.T)
@@ -563,29 +596,27 @@ class ScanMatchingSlam:
         fresh = [i for i, k in enumerate(keys) if k not in self._voxels]
         self._voxels.update(keys[i] for i in fresh)
         self._map_points = np.concatenate([self._map_points, new[fresh]])
+        self._map_views = np.concatenate([self._map_views, np.broadcast_to(kf.pose[:2], (len(fresh), 2))])
 
     def _set_target(self, pose: np.ndarray) -> None:
         if self.config.submap_keyframes > 0:
             kfs = self.keyframes[-self.config.submap_keyframes :]
-            self._map_points = _voxel_down(np.concatenate([k.points_map for k in kfs]), self.config.voxel)
+            self._map_points, self._map_views = _points_and_views(kfs, self.config.voxel)
         near = np.hypot(*(self._map_points - pose[:2]).T) <= self.config.submap_radius
         self._target = self._map_points[near]
         self._tree = cKDTree(self._target)
-        self._normals = (
-            estimate_normals(self._target, self._tree) if self.config.metric == "point_to_line" else None
-        )
+        self._normals = None
+        if self.config.metric == "point_to_line":
+            self._normals = estimate_normals(self._target, self._tree)
+            if self.config.reject_back_faces:
+                self._normals = orient_normals(self._target, self._normals, self._map_views[near])
 
     def _rebuild_map(self) -> None:
         """The submap from all keyframes at their current poses, the earliest observation of each voxel kept."""
         if self.config.submap_keyframes > 0:
             return
-        v = self.config.voxel
-        pts = np.concatenate([_voxel_down(k.points_map, v) for k in self.keyframes])
-        keys = np.floor(pts / v).astype(np.int64)
-        _, first = np.unique(keys, axis=0, return_index=True)
-        first = np.sort(first)
-        self._map_points = pts[first]
-        self._voxels = {tuple(k) for k in keys[first]}
+        self._map_points, self._map_views = _points_and_views(self.keyframes, self.config.voxel)
+        self._voxels = {tuple(k) for k in np.floor(self._map_points / self.config.voxel).astype(np.int64)}
 
     # --- loop closure ----------------------------------------------------------------------------------------
     def _update_graph(self, t: float) -> bool:
