@@ -28,13 +28,15 @@ def run_mission(
     progress: Callable[[str], None] | None = None,
     overwrite: bool = False,
     backend=None,
+    figures: bool = True,
 ) -> dict:
     """Run one mission and write its folder; returns the summary (also in ``out/summary.json``).
 
     The folder is staged beside ``out`` and swapped in whole (:class:`eventbot.run_folder.RunFolder`): a run
     refused before it starts leaves ``out`` as it was. Ctrl-C or SIGTERM end the run with reason ``interrupted``
     or ``terminated``, write its folder, and are raised again. ``backend``: the robot (default: the simulator
-    the config describes; ``eventbot-ros mission`` passes a ROS 2 robot)."""
+    the config describes; ``eventbot-ros mission`` passes a ROS 2 robot). ``figures``: the map plot and the
+    detection overlays (False for runs whose folder is pruned to its summary, as a batch's are)."""
     say = progress or (lambda s: None)
     world = Path(cfg.world.source)
     inputs = [world] if world.suffix in (".yaml", ".yml") else []
@@ -48,7 +50,7 @@ def run_mission(
             sinks += watchers(cfg, folder.path, say)
             session = MissionSession(cfg, sinks=sinks, say=say, backend=backend)
             try:
-                summary, stopped = _run(session, folder.path, say)
+                summary, stopped = _run(session, folder.path, say, figures)
             finally:
                 session.close()
         finally:
@@ -81,7 +83,9 @@ def watchers(cfg: MissionConfig, out: Path, say: Callable[[str], None]) -> list:
     return sinks
 
 
-def _run(session: MissionSession, out: Path, say: Callable[[str], None]) -> tuple[dict, BaseException | None]:
+def _run(
+    session: MissionSession, out: Path, say: Callable[[str], None], figures: bool = True
+) -> tuple[dict, BaseException | None]:
     """(summary, the interrupt that stopped the run or None), the run folder written into ``out``."""
     cfg, target = session.config, session.target
     write_tree_files(session.root, out)
@@ -104,7 +108,7 @@ def _run(session: MissionSession, out: Path, say: Callable[[str], None]) -> tupl
         for sink in session.out.sinks:  # the video and the live view say what they wrote
             if hasattr(sink, "summary"):
                 summary.update(sink.summary())
-        write_run_folder(session, out, summary)
+        write_run_folder(session, out, summary, figures)
     say(
         f"{'SUCCESS' if summary['success'] else 'FAILURE'}: {summary['reason']} (sim {session.elapsed:.1f} s, "
         f"real-time factor {summary['real_time_factor']:.2f})"

@@ -87,8 +87,9 @@ def summarise(session, wall: float, cpu: float) -> dict:
     return s
 
 
-def write_run_folder(session, out: Path, summary: dict) -> None:
-    """The run folder of an ended session (``summary`` from :func:`summarise`, completed by the caller)."""
+def write_run_folder(session, out: Path, summary: dict, figures: bool = True) -> None:
+    """The run folder of an ended session (``summary`` from :func:`summarise`, completed by the caller);
+    ``figures``: with ``map.png`` and the detection overlays."""
     root, log = session.root, session.log
     bb = py_trees.blackboard.Blackboard
     truth = session.target.truth
@@ -101,8 +102,9 @@ def write_run_folder(session, out: Path, summary: dict) -> None:
         py_trees.display.unicode_tree(root, show_status=True) + "\n", encoding="utf-8"
     )
     session.grid.save_npz(out / "map.npz")
-    _plot_map(out / "map.png", session.grid, log, bb, truth)
-    _write_overlays(out / "overlays", session.tree.detect, session.config.output.max_overlays)
+    if figures:
+        _plot_map(out / "map.png", session.grid, log, bb, truth)
+        _write_overlays(out / "overlays", session.tree.detect, session.config.output.max_overlays)
 
 
 def _summary(success, reason, rec, slam, bb, gt_marker, standoff, wall, sim_t) -> dict:

@@ -82,7 +82,7 @@ def _mission(config: dict[str, Any], out: str, keep_outputs: bool, hook: str | N
     from behaviors.mission import run_mission
 
     folder = Path(out)
-    run_mission(load_mission_config(None, config), folder)
+    run_mission(load_mission_config(None, config), folder, figures=keep_outputs)  # no figures to prune
     # the files eventbot-mission writes (strict JSON: no NaN or infinities)
     summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
     resolved = json.loads((folder / "config.json").read_text(encoding="utf-8"))
