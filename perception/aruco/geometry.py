@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 
 def square_object_points(marker_size: float) -> np.ndarray:
@@ -39,18 +38,3 @@ def rotation_angle_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
     """Geodesic angle between two rotation matrices, degrees."""
     c = (np.trace(Ra.T @ Rb) - 1.0) / 2.0
     return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
-
-
-@njit(cache=True)
-def rotation_of_vector(rx, ry, rz):  # pragma: no cover - compiled
-    """The rotation matrix of a rotation vector (Rodrigues' formula, as cv2.Rodrigues)."""
-    th = math.sqrt(rx * rx + ry * ry + rz * rz)
-    R = np.eye(3)
-    if th > 1e-15:
-        ux, uy, uz = rx / th, ry / th, rz / th
-        c, sn = math.cos(th), math.sin(th)
-        C = 1.0 - c
-        R[0, 0], R[0, 1], R[0, 2] = c + ux * ux * C, ux * uy * C - uz * sn, ux * uz * C + uy * sn
-        R[1, 0], R[1, 1], R[1, 2] = uy * ux * C + uz * sn, c + uy * uy * C, uy * uz * C - ux * sn
-        R[2, 0], R[2, 1], R[2, 2] = uz * ux * C - uy * sn, uz * uy * C + ux * sn, c + uz * uz * C
-    return R

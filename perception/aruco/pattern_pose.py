@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit
 
 from perception.aruco.dictionaries import generate_marker, marker_bits
-from perception.aruco.geometry import _NEXT, rotation_of_vector, square_object_points
+from perception.aruco.geometry import _NEXT, square_object_points
 from perception.camera import CameraModel
 
 
@@ -178,7 +178,16 @@ def _pattern_residuals(X, ends, und, seg, f):  # pragma: no cover - compiled
     nrm = np.empty((s, 2))
     off = np.empty(s)
     for q in range(k):
-        R = rotation_of_vector(X[q, 0], X[q, 1], X[q, 2])
+        rx, ry, rz = X[q, 0], X[q, 1], X[q, 2]
+        th = math.sqrt(rx * rx + ry * ry + rz * rz)
+        R = np.eye(3)
+        if th > 1e-15:
+            ux, uy, uz = rx / th, ry / th, rz / th
+            c, sn = math.cos(th), math.sin(th)
+            C = 1.0 - c
+            R[0, 0], R[0, 1], R[0, 2] = c + ux * ux * C, ux * uy * C - uz * sn, ux * uz * C + uy * sn
+            R[1, 0], R[1, 1], R[1, 2] = uy * ux * C + uz * sn, c + uy * uy * C, uy * uz * C - ux * sn
+            R[2, 0], R[2, 1], R[2, 2] = uz * ux * C - uy * sn, uz * uy * C + ux * sn, c + uz * uz * C
         for j in range(s):
             ab = np.empty((2, 2))
             for e in range(2):

@@ -23,7 +23,6 @@ import cv2
 import numpy as np
 from numba import njit
 
-from perception.aruco.geometry import rotation_of_vector
 from perception.camera import CameraModel
 
 
@@ -234,9 +233,24 @@ class _Model:
 
 
 @njit(cache=True)
+def _rotation(rx, ry, rz):  # pragma: no cover - compiled
+    """The rotation matrix of a rotation vector (Rodrigues' formula, as cv2.Rodrigues)."""
+    th = math.sqrt(rx * rx + ry * ry + rz * rz)
+    R = np.eye(3)
+    if th > 1e-15:
+        ux, uy, uz = rx / th, ry / th, rz / th
+        c, sn = math.cos(th), math.sin(th)
+        C = 1.0 - c
+        R[0, 0], R[0, 1], R[0, 2] = c + ux * ux * C, ux * uy * C - uz * sn, ux * uz * C + uy * sn
+        R[1, 0], R[1, 1], R[1, 2] = uy * ux * C + uz * sn, c + uy * uy * C, uy * uz * C - ux * sn
+        R[2, 0], R[2, 1], R[2, 2] = uz * ux * C - uy * sn, uz * uy * C + ux * sn, c + uz * uz * C
+    return R
+
+
+@njit(cache=True)
 def _homography_of(p):  # pragma: no cover - compiled
     """:func:`_plane_homography` of the pose p[:6] (rvec, tvec)."""
-    H = rotation_of_vector(p[0], p[1], p[2])
+    H = _rotation(p[0], p[1], p[2])
     H[0, 2], H[1, 2], H[2, 2] = p[3], p[4], p[5]
     return H
 

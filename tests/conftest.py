@@ -1,1 +1,0 @@
-"""Makes the helpers in this folder (``scan_fakes``) importable from every test folder."""
