@@ -123,16 +123,15 @@ def main(argv=None) -> int:
     )
     res = run_batch(runs, a.out, timeout=a.timeout, num_cpus=a.num_cpus)
     res.table.write_tables()
-    cells: dict[str, list[dict]] = {}
+    cells: dict[str, tuple[str, list[dict]]] = {}  # name -> (fault profile, rows)
     for run, row in _rows_by_run(runs, res.rows):
-        cells.setdefault(_cell_name(run), []).append(row)
+        cells.setdefault(_cell_name(run), (run.config["faults"]["profile"], []))[1].append(row)
     print(
         f"{'cell':44s} {'ok':>7s} {'Wilson 95 %':14s} {'marker err med/max':>19s} {'drift % med/max':>16s} "
         f"{'arrive':>6s}  targets  failures"
     )
     report = {}
-    for name, rows in cells.items():
-        faults = name.split(" ")[2].removeprefix("faults=")
+    for name, (faults, rows) in cells.items():
         report[name] = cell_report(rows, faults)
         print(_row_line(name, report[name]), flush=True)
     report["all_cells_meet_targets"] = all(c["meets_targets"] for c in report.values())

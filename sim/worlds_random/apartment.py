@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.world_spec import Door, MarkerBox, MarkerSpec, Obstacle, Room, Wall, WorldSpec, marker_pose
+from sim.worlds_random.common import door_points
 from sim.worlds_random.solvable import check_solvable
 
 
@@ -186,14 +187,6 @@ def _farthest(g: dict[int, set[int]], start: int) -> int:
     return max(sorted(dist), key=lambda k: dist[k])
 
 
-def _door_points(walls: list[Wall]) -> list[tuple[float, float]]:
-    pts = []
-    for w in walls:
-        ux, uy = (w.end[0] - w.start[0]) / w.length, (w.end[1] - w.start[1]) / w.length
-        pts += [(w.start[0] + ux * d.at, w.start[1] + uy * d.at) for d in w.doors]
-    return pts
-
-
 def _marker_box(rng, cfg: RandomWorldConfig, rect, walls: list[Wall]) -> MarkerBox | None:
     x0, y0, x1, y1 = rect
     side = round(float(rng.uniform(*cfg.marker_side_range)), 3)
@@ -212,7 +205,7 @@ def _marker_box(rng, cfg: RandomWorldConfig, rect, walls: list[Wall]) -> MarkerB
         y = float(rng.uniform(y0 + bw / 2 + 0.2, y1 - bw / 2 - 0.2))
         x = x1 - gap - depth / 2 if k == 1 else x0 + gap + depth / 2
         yaw = math.radians(180.0 if k == 1 else 0.0)
-    if any(math.dist((x, y), p) < 1.2 for p in _door_points(walls)):
+    if any(math.dist((x, y), p) < 1.2 for p in door_points(walls)):
         return None
     dictionary = cfg.dictionaries[int(rng.integers(len(cfg.dictionaries)))]
     marker = MarkerSpec(dictionary, int(rng.integers(50)), side, "+x", height, 0.0, quiet)
@@ -221,7 +214,7 @@ def _marker_box(rng, cfg: RandomWorldConfig, rect, walls: list[Wall]) -> MarkerB
 
 
 def _obstacles(rng, cfg, rooms, walls, start, box: MarkerBox, n_override: int | None) -> list[Obstacle]:
-    keep_out = [(p, 1.0) for p in _door_points(walls)]
+    keep_out = [(p, 1.0) for p in door_points(walls)]
     keep_out.append(((start[0], start[1]), 0.9))
     front = _marker_front(box, box.markers[0], cfg.free_in_front)
     keep_out.append((front, 1.0))

@@ -5,24 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scan_fakes import raycast
 
 from perception.readings import CameraImage, LidarScan, Odometry, SensorBatch
-
-
-def raycast(segments: np.ndarray, pose, n=360, max_range=8.0):
-    x, y, yaw = pose
-    a = np.linspace(-np.pi, np.pi, n, endpoint=False)
-    d = np.stack([np.cos(a + yaw), np.sin(a + yaw)], axis=1)
-    p, q = segments[:, :2], segments[:, 2:] - segments[:, :2]
-    cross = d[:, None, 0] * q[None, :, 1] - d[:, None, 1] * q[None, :, 0]
-    w = p[None] - np.array([x, y])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = (w[..., 0] * q[None, :, 1] - w[..., 1] * q[None, :, 0]) / cross
-        u = (w[..., 0] * d[:, None, 1] - w[..., 1] * d[:, None, 0]) / cross
-    t = np.where((np.abs(cross) > 1e-12) & (t > 0) & (u >= 0) & (u <= 1), t, np.inf)
-    r = t.min(axis=1)
-    r[r > max_range] = np.inf
-    return a, r
 
 
 def box(x0, y0, x1, y1):

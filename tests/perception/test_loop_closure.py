@@ -7,6 +7,7 @@ over-reads distance by 1.5 %, so the south corridor is mapped too long; back at 
 
 import numpy as np
 import pytest
+from scan_fakes import raycast
 from scipy.spatial import cKDTree
 
 from perception.mapping import OccupancyGrid
@@ -25,22 +26,6 @@ from perception.slam import (
 )
 
 RING_LENGTH = 30.0
-
-
-def raycast(segments, pose, rng, n=360, max_range=8.0, noise=0.01):
-    x, y, yaw = pose
-    a = np.linspace(-np.pi, np.pi, n, endpoint=False)
-    d = np.stack([np.cos(a + yaw), np.sin(a + yaw)], axis=1)
-    p, q = segments[:, :2], segments[:, 2:] - segments[:, :2]
-    cross = d[:, None, 0] * q[None, :, 1] - d[:, None, 1] * q[None, :, 0]
-    w = p[None] - np.array([x, y])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = (w[..., 0] * q[None, :, 1] - w[..., 1] * q[None, :, 0]) / cross
-        u = (w[..., 0] * d[:, None, 1] - w[..., 1] * d[:, None, 0]) / cross
-    t = np.where((np.abs(cross) > 1e-12) & (t > 0) & (u >= 0) & (u <= 1), t, np.inf)
-    r = t.min(axis=1) + rng.normal(0, noise, n)
-    r[r > max_range] = np.inf
-    return a, r
 
 
 def scan_points(segments, pose, rng):

@@ -10,6 +10,7 @@ from drop those matches (``SlamConfig.reject_back_faces``).
 
 import numpy as np
 import pytest
+from scan_fakes import raycast
 
 from perception.slam import ScanMatchingSlam, SlamConfig, se2_compose, se2_inverse, wrap_angle
 
@@ -22,22 +23,6 @@ def walls() -> np.ndarray:
     segs += [[-0.5, y0, 8.2, y0], [8.2, y0, 8.2, y1], [8.2, y1, -0.5, y1]]  # the shared wall, its end face
     segs += [[2.0, 0.0, 2.0, 0.3], [5.0, 2.8, 5.0, 2.5], [6.5, 0.0, 6.5, 0.25]]  # jambs: the length is seen
     return np.array(segs, float)
-
-
-def raycast(segments, pose, rng, n=360, max_range=8.0, noise=0.01):
-    x, y, yaw = pose
-    a = np.linspace(-np.pi, np.pi, n, endpoint=False)
-    d = np.stack([np.cos(a + yaw), np.sin(a + yaw)], axis=1)
-    p, q = segments[:, :2], segments[:, 2:] - segments[:, :2]
-    cross = d[:, None, 0] * q[None, :, 1] - d[:, None, 1] * q[None, :, 0]
-    w = p[None] - np.array([x, y])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = (w[..., 0] * q[None, :, 1] - w[..., 1] * q[None, :, 0]) / cross
-        u = (w[..., 0] * d[:, None, 1] - w[..., 1] * d[:, None, 0]) / cross
-    t = np.where((np.abs(cross) > 1e-12) & (t > 0) & (u >= 0) & (u <= 1), t, np.inf)
-    r = t.min(axis=1) + rng.normal(0, noise, n)
-    r[r > max_range] = np.inf
-    return a, r
 
 
 def u_turn_path(step=0.05) -> np.ndarray:
