@@ -22,6 +22,7 @@ from py_trees.common import Access, Status
 from behaviors.frontiers import CameraCoverage, CoverageConfig
 from behaviors.planning import wrap
 from perception.readings import LidarScan
+from perception.scan_filter import ScanFilterConfig, speckles
 from perception.slam import se3_from_se2
 
 # Blackboard keys and their initial values.
@@ -84,14 +85,20 @@ class SensorsToBlackboard(_Node):
     Scans and images are placed by the odometry at their time, so one taken after the latest odometry waits for
     the next (it would be placed at a stale pose), and one taken inside a gap of the odometry longer than
     ``max_odometry_gap`` (an odometry outage) is dropped: no pose can be interpolated for it (counted in
-    ``dropped``)."""
+    ``dropped``). Every scan passes the speckle filter first (:mod:`perception.scan_filter`: short returns that no
+    neighbouring beam confirms are dropped, counted in ``speckles``), so that neither the SLAM, the grid nor the
+    obstacle stop sees them."""
 
     WRITE = ("t", "pose", "scan_points", "grid", "new_images", "sensor_age")
 
-    def __init__(self, name: str, max_odometry_gap: float = 0.25):
+    def __init__(
+        self, name: str, max_odometry_gap: float = 0.25, scan_filter: ScanFilterConfig | None = None
+    ):
         super().__init__(name)
         self.max_odometry_gap = float(max_odometry_gap)
+        self.scan_filter = scan_filter or ScanFilterConfig()
         self.dropped = 0  # scans and images inside odometry gaps
+        self.speckles = 0  # lidar returns dropped by the speckle filter
 
     def setup(self, **kwargs) -> None:
         super().setup(**kwargs)
@@ -145,9 +152,14 @@ class SensorsToBlackboard(_Node):
             if kind == 0:
                 self.slam.add_odometry(r.t, (r.x, r.y, r.yaw))
             elif self.slam.T_map_odom is not None:
-                self.slam.process_scan(r.t, r.angles, r.ranges, r.range_max, r.T_base_lidar, r.range_min)
+                ranges = np.array(r.ranges, dtype=np.float64)
+                drop = speckles(r.angles, ranges, self.scan_filter)
+                if drop.any():
+                    ranges[drop] = np.nan
+                    self.speckles += int(drop.sum())
+                self.slam.process_scan(r.t, r.angles, ranges, r.range_max, r.T_base_lidar, r.range_min)
                 self.bb.scan_points = self.slam.scan_points_base(
-                    r.angles, r.ranges, r.range_max, r.T_base_lidar
+                    r.angles, ranges, r.range_max, r.T_base_lidar
                 )
         self.bb.t = self.now()
         if self.slam.T_map_odom is not None:
@@ -336,10 +348,15 @@ class StaleConfig:
     lidar_after: float = 0.5  # s (5 scan periods): the robot stops until scans come again
     odometry_after: float = 0.5  # s (25 odometry periods): the robot stops until odometry comes again
     camera_after: float = 3.0  # s (the real-robot camera: 1.7 Hz, 0.6 s latency): confirming waits for it
-    timeout: float = 10.0  # s: a sensor stale this long ends the mission, its reason naming the sensor
+    timeout: float = (
+        10.0  # s: lidar or odometry stale this long ends the mission, its reason naming the sensor
+    )
+    # s: the camera stale this long ends it. Longer: the robot drives safely on lidar and odometry without it
+    # (exploration goes on, detection waits), and a 1.7 Hz camera losing a burst of frames is silent for seconds
+    camera_timeout: float = 30.0
 
     def __post_init__(self):
-        for name in ("lidar_after", "odometry_after", "camera_after", "timeout"):
+        for name in ("lidar_after", "odometry_after", "camera_after", "timeout", "camera_timeout"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ValueError(f"tree.stale.{name} must be a positive number of seconds, got {v!r}")
@@ -356,7 +373,8 @@ def stale_sensors(ages: dict | None, cfg: StaleConfig, which=("lidar", "odometry
 class SensorsFresh(_Node):
     """Guards the task: SUCCESS while lidar and odometry are fresh; RUNNING with the robot stopped while one is
     stale (the task behind it is stopped and starts afresh when the data comes back); FAILURE, with the reason
-    naming the sensor, once any sensor (the camera too) has been stale for ``timeout``."""
+    naming the sensor, once lidar or odometry has been stale for ``timeout`` or the camera for
+    ``camera_timeout``."""
 
     READ = ("sensor_age",)
     WRITE = ("failure_reason",)
@@ -370,11 +388,13 @@ class SensorsFresh(_Node):
     def update(self) -> Status:
         ages = self.bb.sensor_age
         c = self.config
-        over = {k: a for k, a in (ages or {}).items() if a > c.timeout}
+        limit = {"camera": ("camera_timeout", c.camera_timeout)}
+        over = {k: a for k, a in (ages or {}).items() if a > limit.get(k, ("timeout", c.timeout))[1]}
         if over:
             name, age = max(over.items(), key=lambda kv: kv[1])
+            key, lim = limit.get(name, ("timeout", c.timeout))
             self.robot.stop()
-            self.bb.failure_reason = f"{name} stale for {age:.1f} s (tree.stale.timeout {c.timeout:g} s)"
+            self.bb.failure_reason = f"{name} stale for {age:.1f} s (tree.stale.{key} {lim:g} s)"
             self.feedback_message = self.bb.failure_reason
             return Status.FAILURE
         stale = stale_sensors(ages, c)

@@ -82,6 +82,8 @@ def summarise(session, wall: float, cpu: float) -> dict:
     guard = next((b for b in session.root.iterate() if b.name == "Sensors_Fresh?"), None)
     # the task stopped for stale lidar / odometry
     s["stale_pauses"] = guard.pauses if guard is not None else 0
+    sensors = next((b for b in session.root.iterate() if b.name == "Sensors_To_BB"), None)
+    s["lidar_speckles_dropped"] = sensors.speckles if sensors is not None else 0
     # ids other than the target's that the detector read (distractors of its dictionary): ignored
     s["other_marker_detections"] = {str(k): v for k, v in sorted(session.tree.detect.others.items())}
     return s

@@ -46,6 +46,7 @@ from behaviors.nodes import (
     StaleConfig,
 )
 from behaviors.planning import ControllerConfig, PlannerConfig
+from perception.scan_filter import ScanFilterConfig
 
 
 @dataclass(frozen=True)
@@ -60,6 +61,7 @@ class TreeConfig:
     nav: NavConfig = field(default_factory=NavConfig)
     coverage: CoverageConfig = field(default_factory=CoverageConfig)
     stale: StaleConfig = field(default_factory=StaleConfig)  # when sensor data is too old to drive on
+    scan_filter: ScanFilterConfig = field(default_factory=ScanFilterConfig)  # lidar speckles dropped on input
 
 
 def build_task(cfg: TreeConfig, max_sim_time: float) -> py_trees.behaviour.Behaviour:
@@ -117,7 +119,10 @@ def build_mission_tree(
     to_bb = py_trees.composites.Parallel(
         "ToBlackboard",
         policy=py_trees.common.ParallelPolicy.SuccessOnAll(synchronise=False),
-        children=[SensorsToBlackboard("Sensors_To_BB"), CameraCoverageUpdate("Camera_Coverage", cfg.coverage)]
+        children=[
+            SensorsToBlackboard("Sensors_To_BB", scan_filter=cfg.scan_filter),
+            CameraCoverageUpdate("Camera_Coverage", cfg.coverage),
+        ]
         + ([events] if events is not None else []),
     )
     detect = DetectAruco("Detect_ArUco", cfg.target_id, cfg.detection)

@@ -4,7 +4,8 @@ Every cell (a world family, a camera profile, a fault profile) runs its seeds as
 batch on a local Ray (``--num-cpus``, parallel runs; each run in a process of its own), so the folder ``--out`` is a
 batch folder: ``OUT/results.csv`` has one row per run, ``OUT/configs/<run_id>.json`` replays any of them with
 ``eventbot-mission --config``, and the same command run again resumes (the runs done are not run again). Printed
-per cell: successes (with the Wilson 95 % interval), marker position error over the successes (median / max), SLAM
+per cell: successes (the tree reported arrival and the robot truly stands within ``ARRIVAL_TOLERANCE`` of
+the ideal standoff; with the Wilson 95 % interval), marker position error over the successes (median / max), SLAM
 drift as % of path length (median / max over the runs that moved), sim time to arrival (median), and the failure
 reasons counted; and whether the cell meets the mission targets (faults none and mild: at least 95 % successes,
 marker error <= 5 cm in every success, drift median <= 0.3 % of path; harsh: at least 80 % successes and every
@@ -29,6 +30,9 @@ TARGETS = {  # fault profile -> (least success fraction, marker error cap m, dri
     "mild": (0.95, 0.05, 0.3),
     "harsh": (0.80, None, None),
 }
+# m between the robot's true final position and the ideal standoff point (the marker's true pose): a run whose
+# tree reports arrival farther than this arrived at the wrong place (its SLAM lost) and counts as a failure
+ARRIVAL_TOLERANCE = 0.25
 FAULT_WORDS = ("stale", "camera", "lidar", "odometry", "slip", "fault", "outage", "sensor")
 CELL_KEYS = ("world", "camera_profile", "faults")
 
@@ -51,12 +55,29 @@ def _drift_percent(row: dict) -> float | None:
     return 100.0 * drift / path
 
 
+def _goal_error(row: dict) -> float | None:
+    e = row.get("goal_position_error_m")
+    return None if e is None or e != e else float(e)  # NaN (a CSV's empty cell) as None
+
+
+def _arrived(row: dict) -> bool:
+    """The tree reported arrival and the robot truly stands at the standoff (within ``ARRIVAL_TOLERANCE``)."""
+    e = _goal_error(row)
+    return bool(row["success"]) and (e is None or e <= ARRIVAL_TOLERANCE)
+
+
+def _reason(row: dict) -> str:
+    if row["success"] and not _arrived(row):
+        return f"false arrival (more than {ARRIVAL_TOLERANCE:g} m from the true standoff)"
+    return row["reason"]
+
+
 def cell_report(rows: list[dict], faults: str) -> dict:
     """The figures of one cell (module doc) and whether it meets its targets."""
     from behaviors.batch.report import wilson_interval
 
-    ok = [r for r in rows if r["success"]]
-    fails = [r for r in rows if not r["success"]]
+    ok = [r for r in rows if _arrived(r)]
+    fails = [r for r in rows if not _arrived(r)]
     marker = _quant(r.get("marker_position_error_m") for r in ok)
     drift = _quant(_drift_percent(r) for r in rows)
     least, marker_cap, drift_cap = TARGETS.get(faults, (0.0, None, None))
@@ -67,7 +88,7 @@ def cell_report(rows: list[dict], faults: str) -> dict:
         checks["drift"] = drift["median"] is not None and drift["median"] <= drift_cap
     if faults == "harsh":
         checks["failures_name_a_fault"] = all(
-            any(w in r["reason"].lower() for w in FAULT_WORDS) for r in fails
+            any(w in _reason(r).lower() for w in FAULT_WORDS) for r in fails
         )
     return {
         "runs": len(rows),
@@ -76,7 +97,7 @@ def cell_report(rows: list[dict], faults: str) -> dict:
         "marker_position_error_m": marker,
         "slam_drift_percent_of_path": drift,
         "sim_time_to_arrival_s": _quant(r.get("sim_time_to_arrival") for r in ok),
-        "failure_reasons": dict(Counter(r["reason"] for r in fails)),
+        "failure_reasons": dict(Counter(_reason(r) for r in fails)),
         "meets_targets": all(checks.values()),
         "checks": checks,
     }

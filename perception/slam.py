@@ -287,6 +287,14 @@ class SlamConfig:
     min_inlier_fraction: float = 0.5  # of scan points within the final gate to accept the match
     max_correction_translation: float = 0.25  # m, reject corrections larger than this w.r.t. odometry
     max_correction_rotation: float = np.radians(10.0)
+    # wheel slip (see ScanMatchingSlam._register): a correction beyond these (the prediction is good to ~1.5 mm
+    # and ~0.1 deg a scan without slip) re-solves with the weaker prior; a rejected match is retried from the
+    # prediction turned by these offsets (rad), accepting up to slip_max_rotation (rad) of correction
+    slip_rotation: float = np.radians(1.0)
+    slip_translation: float = 0.03
+    slip_prior_weight: float = 2.0
+    slip_yaw_offsets: tuple[float, ...] = tuple(np.radians([-6.0, 6.0, -12.0, 12.0]).tolist())
+    slip_max_rotation: float = np.radians(20.0)
     min_range: float = 0.15  # m, returns closer than this are the robot itself
     # point-to-line matches against normals oriented to the side they were seen from, dropping correspondences
     # whose surface faces away from the lidar: a 10 cm wall's far face, in the map from the other corridor, is
@@ -453,6 +461,8 @@ class ScanMatchingSlam:
         )
         self.loop_closures: list[LoopClosure] = []
         self.corrections = 0
+        self.slip_matches = 0  # matches solved again with the weaker prior (the odometry off: slip)
+        self.slip_recoveries = 0  # rejected matches recovered from a turned start
         self._path: list[float] = []  # path length (m) at each keyframe
         self._scans: list[_StoredScan] = []
 
@@ -531,35 +541,75 @@ class ScanMatchingSlam:
 
     def _register(self, pts: np.ndarray, predicted: np.ndarray, odom: np.ndarray):
         """ICP of the scan against the submap from the prediction; (pose, matched, rmse, degenerate directions).
-        An accepted match updates ``T_map_odom``."""
+        An accepted match updates ``T_map_odom``.
+
+        Wheel slip (the odometry off by degrees within one scan) is handled in two ways. A match whose correction
+        of the prediction is larger than the odometry's noise (``slip_rotation``, ``slip_translation``) is solved
+        again with the weaker prior ``slip_prior_weight`` from where it ended (the full prior held back about a
+        tenth of a 7-degree slip error, every scan of the burst). A rejected match is tried again from the
+        prediction turned by each of ``slip_yaw_offsets`` (the match from a slip's wrong heading falls short of the
+        inlier gate), accepting up to ``slip_max_rotation`` of correction; the best fit that passes is taken."""
         c = self.config
         if self._tree is None or len(pts) < c.min_points:
             return predicted, False, float("nan"), 0
+        res, cand, ok = self._match(
+            pts, se2_matrix(predicted), predicted, c.prior_weight, c.max_correction_rotation
+        )
+        if ok and c.slip_prior_weight < c.prior_weight:
+            corr = se2_compose(se2_inverse(predicted), cand)
+            if abs(corr[2]) > c.slip_rotation or np.hypot(corr[0], corr[1]) > c.slip_translation:
+                res2, cand2, ok2 = self._match(
+                    pts, res.T, predicted, c.slip_prior_weight, c.max_correction_rotation
+                )
+                if ok2:
+                    res, cand = res2, cand2
+                    self.slip_matches += 1
+        if not ok and c.slip_yaw_offsets:
+            best = None
+            for off in c.slip_yaw_offsets:
+                start = predicted + np.array([0.0, 0.0, off])
+                r2, cand2, ok2 = self._match(
+                    pts, se2_matrix(start), predicted, c.slip_prior_weight, c.slip_max_rotation
+                )
+                if ok2 and (
+                    best is None or (r2.inlier_fraction, -r2.rmse) > (best[0].inlier_fraction, -best[0].rmse)
+                ):
+                    best = (r2, cand2)
+            if best is not None:
+                (res, cand), ok = best, True
+                self.slip_recoveries += 1
+        n_deg = res.degeneracy.n_degenerate if res.degeneracy is not None else 0
+        if ok:
+            self.T_map_odom = se2_compose(cand, se2_inverse(odom))
+            return cand, True, res.rmse, n_deg
+        return predicted, False, float("nan"), n_deg
+
+    def _match(self, pts, init: np.ndarray, predicted: np.ndarray, prior_weight: float, max_rotation: float):
+        """One ICP from ``init`` (its prior centred there); (result, pose, accepted): the correction of
+        ``predicted`` within the gates and enough inliers."""
+        c = self.config
         res = icp_2d(
             pts,
             self._tree,
             self._target,
-            init=se2_matrix(predicted),
+            init=init,
             max_correspondence=c.max_correspondence,
             min_correspondence=c.min_correspondence,
             max_iterations=c.max_iterations,
             target_normals=self._normals,
-            prior_weight=c.prior_weight,
+            prior_weight=prior_weight,
             degeneracy_threshold=c.degeneracy_threshold if c.metric == "point_to_line" else 0.0,
             remap_degenerate=c.degeneracy_remap,
             oriented_normals=c.reject_back_faces and c.metric == "point_to_line",
         )
-        n_deg = res.degeneracy.n_degenerate if res.degeneracy is not None else 0
         cand = se2_from_matrix(res.T)
         corr = se2_compose(se2_inverse(predicted), cand)  # accept only plausible corrections
-        if (
+        ok = (
             res.inlier_fraction >= c.min_inlier_fraction
             and np.hypot(corr[0], corr[1]) <= c.max_correction_translation
-            and abs(corr[2]) <= c.max_correction_rotation
-        ):
-            self.T_map_odom = se2_compose(cand, se2_inverse(odom))
-            return cand, True, res.rmse, n_deg
-        return predicted, False, float("nan"), n_deg
+            and abs(corr[2]) <= max_rotation
+        )
+        return res, cand, bool(ok)
 
     def _need_keyframe(self, pose: np.ndarray) -> bool:
         if not self.keyframes:

@@ -117,6 +117,25 @@ def test_a_sensor_that_stays_quiet_ends_the_task_naming_it(sensor):
     assert robot.t == pytest.approx(3.2, abs=0.11)
 
 
+def test_a_quiet_camera_ends_the_task_only_after_its_own_timeout():
+    """The robot drives on lidar and odometry: a camera quiet past ``timeout`` (3 s) does not stop it; past
+    ``camera_timeout`` (6 s) the task ends naming the camera."""
+    robot = QuietableRobot()
+    root, guard, _ = _guarded(robot, StaleConfig(timeout=3.0, camera_timeout=6.0))
+    robot.advance()
+    robot.quiet = {"camera"}
+    for _ in range(80):
+        root.tick_once()
+        if guard.status == Status.FAILURE:
+            break
+        assert guard.status == Status.SUCCESS
+        robot.advance()
+    assert guard.status == Status.FAILURE
+    reason = BB.get("/failure_reason")
+    assert reason.startswith("camera stale for 6.") and "tree.stale.camera_timeout 6 s" in reason
+    assert robot.t == pytest.approx(6.2, abs=0.11)
+
+
 def test_no_reading_at_all_is_stale_from_the_first_tick():
     robot = QuietableRobot()
     robot.quiet = {"lidar", "odometry"}

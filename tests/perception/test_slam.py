@@ -163,3 +163,53 @@ def test_odometry_prior_holds_the_pose_along_a_featureless_corridor():
         assert abs(slam.pose[0] - gt[0]) < 0.03 and abs(slam.pose[1]) < 0.01  # 3 m travelled
     finally:
         SEGMENTS = saved
+
+
+def _slip_run(cfg: SlamConfig, slip_yaw: float = np.radians(7.0), slip_steps=range(40, 48)):
+    """Drive straight in the L-shaped room; during ``slip_steps`` one wheel spins ahead (a one-wheel slip burst):
+    the odometry turns by ``slip_yaw`` a scan while the robot goes straight. Returns the largest yaw error."""
+    rng = np.random.default_rng(5)
+    slam = ScanMatchingSlam(cfg, initial_pose=(-2.0, -1.0, 0.0))
+    gt = np.array([-2.0, -1.0, 0.0])
+    odom = gt.copy()
+    slam.add_odometry(0.0, odom)
+    worst = 0.0
+    for k in range(80):
+        step = np.array([0.05, 0.0, 0.0])
+        gt = se2_compose(gt, step)
+        odom = se2_compose(odom, step + ([0.0, 0.0, slip_yaw] if k in slip_steps else 0.0))
+        t = 0.1 * (k + 1)
+        slam.add_odometry(t, odom)
+        a, r = raycast(gt, noise=0.01, rng=rng)
+        slam.process_scan(t, a, r, 8.0, np.eye(4))
+        worst = max(worst, abs(wrap_angle(slam.pose[2] - gt[2])))
+    return worst, slam
+
+
+@pytest.mark.parametrize("slip_deg", [5.0, 7.0, 12.0])
+def test_wheel_slip_heading_is_taken_from_the_scans(slip_deg):
+    """A burst of one-wheel slip turns the odometry by 5-12 degrees a scan for 0.8 s, in a 1.2 m corridor with two
+    door jambs and an alcove: the scan matching keeps the heading (the weaker prior once the odometry disagrees,
+    a turned restart when a match falls short); without those the heading is lost (34-96 degrees)."""
+    global SEGMENTS
+    corridor = np.array(
+        [
+            [-50, -0.6, 50, -0.6],
+            [-50, 0.6, 50, 0.6],
+            [3, 0.6, 3, 1.5],
+            [3.5, 0.6, 3.5, 1.5],
+            [-1, -0.6, -1, -1.4],
+        ],
+        dtype=float,
+    )
+    saved, SEGMENTS = SEGMENTS, corridor
+    try:
+        worst, slam = _slip_run(SlamConfig(), np.radians(slip_deg))
+        worst_off, _ = _slip_run(
+            SlamConfig(slip_prior_weight=50.0, slip_yaw_offsets=()), np.radians(slip_deg)
+        )
+    finally:
+        SEGMENTS = saved
+    assert worst < np.radians(0.5)
+    assert slam.slip_matches + slam.slip_recoveries >= 8  # every scan of the burst
+    assert worst_off > np.radians(20.0)
