@@ -142,6 +142,8 @@ def main(argv=None) -> int:
         seeds=f"{a.first_seed}:{a.first_seed + a.n}",
         sets=[f"faults.profile={a.faults}", f"max_sim_time={a.max_sim_time}", *a.sets],
     )
+    # seed-major order: a batch stopped part way (or still running) has the same seeds done in every cell
+    runs = sorted(runs, key=lambda r: r.config["seed"])
     res = run_batch(runs, a.out, timeout=a.timeout, num_cpus=a.num_cpus)
     res.table.write_tables()
     cells: dict[str, tuple[str, list[dict]]] = {}  # name -> (fault profile, rows)
