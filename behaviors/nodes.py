@@ -180,6 +180,17 @@ class DetectionConfig:
     # the approach, whose closer views then refine the estimate
     min_detections: int = 1
     outlier_distance: float = 0.15  # m from the median: rejected
+    # deg between the marker's normal and its line of sight beyond which a detection is not used: seen that
+    # obliquely (a 17 cm marker 6 px wide at 3.5 m) the planar pose ambiguity is unresolved, and the mirrored pose
+    # (its normal reflected about the line of sight, by as much as twice the angle) fits as well; in an office
+    # world 14 of 16 views at 75-79 deg put the normal 150 deg off and the standoff goal behind the marker's box
+    max_view_angle: float = 60.0
+
+    def __post_init__(self):
+        if not (np.isfinite(self.max_view_angle) and 0 < self.max_view_angle <= 90):
+            raise ValueError(
+                f"tree.detection.max_view_angle must be in (0, 90] degrees, got {self.max_view_angle!r}"
+            )
 
 
 class MarkerObservation(NamedTuple):
@@ -251,6 +262,7 @@ class DetectAruco(_Node):
         self.n_target_frames = 0
         self.n_images = 0
         self.others: dict[int, int] = {}  # detections of other ids (distractors), never observations
+        self.oblique = 0  # target detections seen too obliquely to use (DetectionConfig.max_view_angle)
         self.detector = None
         self.detector_factory = None
         self.slam = None
@@ -305,6 +317,11 @@ class DetectAruco(_Node):
         dist = float(np.linalg.norm(T_cam_marker[:3, 3]))
         err = float(getattr(det, "reprojection_error", 0.0) or 0.0)
         if dist > self.config.max_distance or err > self.config.max_reprojection_error:
+            return None
+        # the angle between the marker's normal and the line of sight (from the marker to the camera)
+        cos_view = -float(T_cam_marker[:3, 2] @ T_cam_marker[:3, 3]) / max(dist, 1e-9)
+        if cos_view < np.cos(np.radians(self.config.max_view_angle)):
+            self.oblique += 1
             return None
         T_world_base = se3_from_se2(self.slam.pose_at(img.stamp))
         T_world_marker = T_world_base @ np.asarray(img.T_base_cam) @ T_cam_marker

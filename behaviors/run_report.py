@@ -85,6 +85,7 @@ def summarise(session, wall: float, cpu: float) -> dict:
     sensors = next((b for b in session.root.iterate() if b.name == "Sensors_To_BB"), None)
     s["lidar_speckles_dropped"] = sensors.speckles if sensors is not None else 0
     # ids other than the target's that the detector read (distractors of its dictionary): ignored
+    s["oblique_detections_dropped"] = session.tree.detect.oblique
     s["other_marker_detections"] = {str(k): v for k, v in sorted(session.tree.detect.others.items())}
     return s
 

@@ -131,6 +131,11 @@ def main(argv=None) -> int:
     p.add_argument("--num-cpus", type=int, default=None, help="local Ray CPUs (default: the machine's)")
     p.add_argument("--timeout", type=float, default=1800.0, help="s per run")
     p.add_argument("--out", default="out/bench_mission")
+    p.add_argument(
+        "--report-only",
+        action="store_true",
+        help="run nothing: report the runs of the grid already in --out (e.g. while the batch still runs)",
+    )
     a = p.parse_args(argv)
 
     from behaviors.batch import plans
@@ -144,10 +149,17 @@ def main(argv=None) -> int:
     )
     # seed-major order: a batch stopped part way (or still running) has the same seeds done in every cell
     runs = sorted(runs, key=lambda r: r.config["seed"])
-    res = run_batch(runs, a.out, timeout=a.timeout, num_cpus=a.num_cpus)
-    res.table.write_tables()
+    if a.report_only:
+        from behaviors.batch.results import ResultsTable
+
+        rows = list(ResultsTable(a.out).rows.values())
+        print(f"report only: {len(_rows_by_run(runs, rows))} of the grid's {len(runs)} runs are in {a.out}")
+    else:
+        res = run_batch(runs, a.out, timeout=a.timeout, num_cpus=a.num_cpus)
+        res.table.write_tables()
+        rows = res.rows
     cells: dict[str, tuple[str, list[dict]]] = {}  # name -> (fault profile, rows)
-    for run, row in _rows_by_run(runs, res.rows):
+    for run, row in _rows_by_run(runs, rows):
         cells.setdefault(_cell_name(run), (run.config["faults"]["profile"], []))[1].append(row)
     print(
         f"{'cell':44s} {'ok':>7s} {'Wilson 95 %':14s} {'marker err med/max':>19s} {'drift % med/max':>16s} "

@@ -22,6 +22,10 @@ import numpy as np
 from behaviors.config import MissionError
 from perception.readings import CameraImage, LidarScan, Odometry, SensorBatch
 
+# s of wall time with the robot clock standing still before the base is stopped (the tree, which cannot tick
+# without the clock, would stop it after tree.stale.lidar_after = 0.5 s of stale scans)
+FROZEN_CLOCK_STOP = 0.5
+
 
 @dataclass(frozen=True)
 class RosRobotConfig:
@@ -41,7 +45,9 @@ class RosRobotConfig:
         0.0,
     )  # x, y, z (m), downward pitch (deg), forward-looking
     laser_mount: tuple[float, ...] = (0.0, 0.0, 0.18, 0.0)  # x, y, z (m), yaw (deg)
-    stale_timeout: float = 2.0  # s of robot clock without a scan or odometry: the robot stops, the run ends
+    # s of robot clock without a scan or odometry: the run ends (the tree has stopped the robot after 0.5 s,
+    # tree.stale.lidar_after / odometry_after, and waits for the data; the same 10 s as tree.stale.timeout)
+    stale_timeout: float = 10.0
     clock_timeout: float = (
         30.0  # s of wall time with the robot clock standing still (the robot stopped): the run ends
     )
@@ -73,8 +79,8 @@ PARAMETERS = {
     "base_frame": "the robot's base frame (parent of the camera and laser frames in /tf_static)",
     "camera_mount": "x, y, z (m) and downward pitch (deg) of the camera on the base, used without /tf_static",
     "laser_mount": "x, y, z (m) and yaw (deg) of the laser on the base, used without /tf_static",
-    "stale_timeout": "s of robot clock without a scan or odometry before the robot stops and the run ends",
-    "clock_timeout": "s of wall time with the robot clock standing still (the robot is stopped after stale_timeout) "
+    "stale_timeout": "s of robot clock without a scan or odometry before the run ends (the tree stops the robot after 0.5 s)",
+    "clock_timeout": "s of wall time with the robot clock standing still (the robot is stopped after 0.5 s of it) "
     "before the run ends",
     "map_size": "m, side of the square occupancy grid around the odometry origin",
     "robot_radius": "m, the robot's radius for planning (cells closer to an obstacle are lethal)",
@@ -323,9 +329,7 @@ class RosBackend:
         while self.time < t0 + dt:
             self._executor.spin_once(timeout_sec=0.01)
             waited = time.monotonic() - wall0
-            if (
-                waited > self.cfg.stale_timeout and not stopped
-            ):  # no clock for a while: stop the base meanwhile
+            if waited > FROZEN_CLOCK_STOP and not stopped:  # no clock for a while: stop the base meanwhile
                 self.send_velocity(0.0, 0.0)
                 stopped = True
             if waited > self.cfg.clock_timeout:

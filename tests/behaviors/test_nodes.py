@@ -317,3 +317,46 @@ def test_detect_aruco_gives_the_detector_the_gray_of_the_rgb_image():
     assert tick(d) == Status.RUNNING
     assert len(d.frames) == 1 and [det.id for det in d.frames[0][1]] == [7]
     assert BB.get("/marker") is not None
+
+
+def _marker_seen_at(view_deg: float) -> np.ndarray:
+    """T_cam_marker of a marker 1.5 m ahead on the optical axis, its normal turned ``view_deg`` from the line of
+    sight (about the camera's vertical axis)."""
+    a = np.radians(view_deg)
+    T = np.eye(4)
+    z = np.array([np.sin(a), 0.0, -np.cos(a)])  # the outward normal, towards the camera when view_deg = 0
+    y = np.array([0.0, 1.0, 0.0])
+    T[:3, :3] = np.stack([np.cross(y, z), y, z], axis=1)
+    T[:3, 3] = [0.0, 0.0, 1.5]
+    return T
+
+
+class _OneByOne:
+    """A detector that sees the next of ``dets`` in each image."""
+
+    def __init__(self, dets):
+        self.dets = list(dets)
+
+    def detect(self, rgb, t=None):
+        return [self.dets.pop(0)]
+
+
+def test_detections_seen_too_obliquely_are_not_observations():
+    """Past max_view_angle (60 deg) the planar pose ambiguity leaves the normal unknown: such views are counted and
+    dropped; a view at 50 deg is used."""
+    slam = ScanMatchingSlam(initial_pose=(1.0, 2.0, np.pi / 2))
+    slam.add_odometry(0.0, (0.0, 0.0, 0.0))
+    views = [75.0, 65.0, 50.0]
+    d = setup(
+        DetectAruco("d", target_id=7),
+        robot=ScriptedRobot(),
+        slam=slam,
+        detector=_OneByOne([FakeDetection(7, _marker_seen_at(v)) for v in views]),
+    )
+    for k in range(2):
+        BB.set("/new_images", [_image(0.0)])
+        tick(d)
+        assert BB.get("/marker") is None and d.oblique == k + 1
+    BB.set("/new_images", [_image(0.0)])
+    tick(d)
+    assert d.oblique == 2 and BB.get("/marker") is not None and BB.get("/marker").n == 1
