@@ -39,7 +39,16 @@ import time
 
 import numpy as np
 
-from perception.slam import ScanMatchingSlam, SlamConfig, se2_compose, se2_from_se3, se2_inverse, se2_matrix
+from perception.slam import (
+    ScanMatchingSlam,
+    SlamConfig,
+    extrude,
+    se2_compose,
+    se2_from_se3,
+    se2_inverse,
+    se2_matrix,
+    se3_from_se2,
+)
 from sim.sensors import CameraConfig, OdometryConfig
 from sim.world import World
 from sim.world_spec import spec_from_dict
@@ -167,19 +176,6 @@ def replay_odometry(rec: dict) -> tuple[np.ndarray, dict]:
     return np.array(est), {}
 
 
-def _extrude(pts2: np.ndarray) -> np.ndarray:
-    return np.concatenate(
-        [np.column_stack([pts2, np.full(len(pts2), z)]) for z in (-0.2, -0.1, 0.0, 0.1, 0.2)]
-    )
-
-
-def _se3(pose) -> np.ndarray:
-    T = np.eye(4)
-    T[:2, :2] = se2_matrix(pose)[:2, :2]
-    T[:2, 3] = pose[:2]
-    return T
-
-
 def replay_small_gicp(
     rec: dict, keyframe_distance: float = 0.3, radius: float = 9.0
 ) -> tuple[np.ndarray, dict]:
@@ -216,19 +212,19 @@ def replay_small_gicp(
                 map_pts = _keep_earliest(map_pts, new, 0.05)
                 near = map_pts[np.hypot(*(map_pts - pose[:2]).T) <= radius]
                 target = small_gicp.preprocess_points(
-                    _extrude(near), downsampling_resolution=0.05, num_neighbors=10
+                    extrude(near), downsampling_resolution=0.05, num_neighbors=10
                 )
             est.append((s.t, *pose))
     return np.array(est), {"failed_matches": fails}
 
 
 def _align(small_gicp, target, pts: np.ndarray, pose: np.ndarray) -> np.ndarray | None:
-    source, _ = small_gicp.preprocess_points(_extrude(pts), downsampling_resolution=0.05, num_neighbors=10)
+    source, _ = small_gicp.preprocess_points(extrude(pts), downsampling_resolution=0.05, num_neighbors=10)
     res = small_gicp.align(
         target[0],
         source,
         target[1],
-        init_T_target_source=_se3(pose),
+        init_T_target_source=se3_from_se2(pose),
         registration_type="GICP",
         max_correspondence_distance=0.3,
         num_threads=1,

@@ -54,6 +54,13 @@ def se2_from_se3(T: np.ndarray) -> np.ndarray:
     return np.array([T[0, 3], T[1, 3], np.arctan2(T[1, 0], T[0, 0])])
 
 
+def extrude(points: np.ndarray, heights=(-0.2, -0.1, 0.0, 0.1, 0.2)) -> np.ndarray:
+    """N x 2 planar points as 5N x 3 points of vertical walls (a 3-D matcher's input: flat points have no
+    surface normal in the plane)."""
+    pts = np.asarray(points, dtype=np.float64)
+    return np.concatenate([np.column_stack([pts, np.full(len(pts), z)]) for z in heights])
+
+
 def se3_from_se2(pose, z: float = 0.0) -> np.ndarray:
     T = np.eye(4)
     T[:2, :2] = se2_matrix(pose)[:2, :2]
@@ -274,6 +281,11 @@ class SlamConfig:
     # "point_to_point" (Besl & McKay) or "point_to_line" (Censi 2008); point-to-point against 5 cm map samples
     # leaves ~0.5 deg of yaw noise per match, which the map then inherits, so point-to-line is the default
     metric: str = "point_to_line"
+    # the per-scan matcher: "icp" (this module's, with the prior, degeneracy and slip handling above) or
+    # "small_gicp" (the library's GICP, MIT, on the scan and submap extruded to 3-D walls, seeded by the same
+    # prediction and judged by the same gates): the anchor for benchmarks/mission_success.py. The keyframe matches
+    # of the loop closure use this module's ICP either way.
+    matcher: str = "icp"
     # odometry prior of the point-to-line solve, (lidar noise 0.01 m / prediction std)^2: the prediction (last
     # correction + one scan of wheel odometry) is good to ~1.5 mm, and the prior holds the pose where the scan is
     # degenerate (a corridor along its axis, where sampled walls otherwise pull it back to the keyframe). 0: off.
@@ -453,6 +465,9 @@ class ScanMatchingSlam:
             raise SlamError(
                 f"SlamConfig.metric must be point_to_point or point_to_line, got {self.config.metric!r}"
             )
+        if self.config.matcher not in ("icp", "small_gicp"):
+            raise SlamError(f"slam.matcher must be icp or small_gicp, got {self.config.matcher!r}")
+        self._gicp_target = None  # the submap preprocessed for small_gicp (matcher "small_gicp")
         self._voxels: set[tuple[int, int]] = set()
         #: the keyframe pose graph (None without loop closure), its verified loop edges and the optimisations
         #: that moved the keyframes
@@ -588,6 +603,17 @@ class ScanMatchingSlam:
         """One ICP from ``init`` (its prior centred there); (result, pose, accepted): the correction of
         ``predicted`` within the gates and enough inliers."""
         c = self.config
+        if c.matcher == "small_gicp":
+            res = self._match_small_gicp(pts, init)
+            cand = se2_from_matrix(res.T)
+            corr = se2_compose(se2_inverse(predicted), cand)
+            ok = (
+                res.converged
+                and res.inlier_fraction >= c.min_inlier_fraction
+                and np.hypot(corr[0], corr[1]) <= c.max_correction_translation
+                and abs(corr[2]) <= max_rotation
+            )
+            return res, cand, bool(ok)
         res = icp_2d(
             pts,
             self._tree,
@@ -610,6 +636,34 @@ class ScanMatchingSlam:
             and abs(corr[2]) <= max_rotation
         )
         return res, cand, bool(ok)
+
+    def _match_small_gicp(self, pts: np.ndarray, init: np.ndarray) -> IcpResult:
+        """small_gicp's GICP of the scan onto the submap, both extruded to 3-D walls; its planar part."""
+        import small_gicp
+
+        c = self.config
+        if self._gicp_target is None:
+            self._gicp_target = small_gicp.preprocess_points(
+                extrude(self._target), downsampling_resolution=c.voxel, num_neighbors=10
+            )
+        source, _ = small_gicp.preprocess_points(
+            extrude(pts), downsampling_resolution=c.voxel, num_neighbors=10
+        )
+        target, tree = self._gicp_target
+        res = small_gicp.align(
+            target,
+            source,
+            tree,
+            init_T_target_source=se3_from_se2(se2_from_matrix(init)),
+            registration_type="GICP",
+            max_correspondence_distance=c.max_correspondence,
+            num_threads=1,
+            max_iterations=c.max_iterations,
+        )
+        n = max(source.size(), 1)
+        rmse = float(np.sqrt(2.0 * res.error / max(res.num_inliers, 1)))  # error: half the summed squares
+        T = se2_matrix(se2_from_se3(res.T_target_source))
+        return IcpResult(T, rmse, res.num_inliers / n, int(res.iterations), bool(res.converged))
 
     def _need_keyframe(self, pose: np.ndarray) -> bool:
         if not self.keyframes:
@@ -655,6 +709,7 @@ class ScanMatchingSlam:
         near = np.hypot(*(self._map_points - pose[:2]).T) <= self.config.submap_radius
         self._target = self._map_points[near]
         self._tree = cKDTree(self._target)
+        self._gicp_target = None
         self._normals = None
         if self.config.metric == "point_to_line":
             self._normals = estimate_normals(self._target, self._tree)

@@ -213,3 +213,18 @@ def test_wheel_slip_heading_is_taken_from_the_scans(slip_deg):
     assert worst < np.radians(0.5)
     assert slam.slip_matches + slam.slip_recoveries >= 8  # every scan of the burst
     assert worst_off > np.radians(20.0)
+
+
+def test_the_library_matcher_corrects_the_same_drive():
+    """slam.matcher small_gicp (the benchmarks' anchor) on the biased-odometry drive: it corrects the drift too."""
+    rng = np.random.default_rng(1)
+    slam = ScanMatchingSlam(
+        SlamConfig(matcher="small_gicp", loop_closure=False), initial_pose=(-2.0, -1.0, 0.0)
+    )
+    slam.add_odometry(0.0, (-2.0, -1.0, 0.0))
+    gts, ests, odoms = _drive(slam, rng)
+    assert np.hypot(*(odoms[-1, :2] - gts[-1, :2])) > 0.15
+    assert np.hypot(*(ests[:, :2] - gts[:, :2]).T).max() < 0.05
+    assert sum(u.matched for u in slam.history) > 0.9 * len(slam.history)
+    with pytest.raises(SlamError, match="slam.matcher"):
+        ScanMatchingSlam(SlamConfig(matcher="gicp"))
