@@ -309,18 +309,9 @@ class InspectSurfaces(_Node):
     def _choose(self, pose) -> bool:
         """Plan to one of the nearest targets; True while targets are left (the chosen one or, when all
         tried ones had no path and were given up, the rest for the next tick), False when none is left."""
-        grid, cov = self.bb.grid, self.bb.coverage
+        grid = self.bb.grid
         cost = cost_grid(grid, self.planner)
-        navigable = navigable_mask(grid, self.planner, margin=0.0)
-        targets = inspection_targets(
-            grid.occupied(),
-            grid.free(),
-            navigable,
-            cov,
-            grid.world_to_cell([pose[:2]])[0],
-            grid.cell_to_world,
-            grid.resolution,
-        )
+        targets = self._targets(pose)
         tried = targets[: self.tries_per_tick]
         for tg in tried:
             path = plan_path(grid, pose[:2], tg.viewpoint[:2], self.planner, cost=cost)
@@ -335,6 +326,19 @@ class InspectSurfaces(_Node):
             self.bb.goal_view = tg.viewpoint
             return True
         return len(targets) > len(tried)
+
+    def _targets(self, pose) -> list[InspectionTarget]:
+        """The unseen surfaces' viewpoints, nearest first."""
+        grid = self.bb.grid
+        return inspection_targets(
+            grid.occupied(),
+            grid.free(),
+            navigable_mask(grid, self.planner, margin=0.0),
+            self.bb.coverage,
+            grid.world_to_cell([pose[:2]])[0],
+            grid.cell_to_world,
+            grid.resolution,
+        )
 
     def update(self) -> Status:
         pose, grid, cov = self.bb.pose, self.bb.grid, self.bb.coverage
@@ -380,6 +384,60 @@ class InspectSurfaces(_Node):
     def terminate(self, new_status: Status) -> None:
         if self.robot is not None and self.status == Status.RUNNING:
             self.robot.stop()
+
+
+class InspectGlimpse(InspectSurfaces):
+    """The target seen only too obliquely to use (``marker_glimpse``, from Detect_ArUco): before exploring on, go
+    to the viewpoint in front of the unseen surface there (:class:`InspectSurfaces`' viewpoints within ``radius``
+    of the glimpse), so that the camera sees it squarely. One visit per glimpse: a glimpse within ``radius`` of
+    one already handled is not followed again. FAILURE without a glimpse to follow (the explorers after it run).
+
+    A marker seen at 75 deg has a known position but an ambiguous facing; a 1.7 Hz camera that loses frames may
+    not pass it at a better angle for minutes (an office under harsh faults ran out of time after such a glimpse)."""
+
+    READ = (*InspectSurfaces.READ, "marker_glimpse")
+
+    def __init__(self, name: str, planner=None, controller=None, nav=None, radius: float = 0.6):
+        super().__init__(name, planner, controller, nav)
+        self.radius = float(radius)
+        self.handled: list[np.ndarray] = []  # glimpses followed (or with no viewpoint)
+        self._glimpse: np.ndarray | None = None
+
+    def _new_glimpse(self) -> np.ndarray | None:
+        g = self.bb.marker_glimpse
+        if g is None or any(np.hypot(*(np.asarray(g) - h)) < self.radius for h in self.handled):
+            return None
+        return np.asarray(g, dtype=np.float64)
+
+    def _targets(self, pose) -> list[InspectionTarget]:
+        g = self._glimpse
+        return [
+            t for t in super()._targets(pose) if g is not None and np.hypot(*(t.point - g)) <= self.radius
+        ]
+
+    def _give_up_target(self) -> None:
+        super()._give_up_target()
+        self._done()
+
+    def _done(self) -> None:
+        if self._glimpse is not None:
+            self.handled.append(self._glimpse)
+        self._glimpse = None
+
+    def update(self) -> Status:
+        if self.target is None:
+            self._glimpse = self._new_glimpse()
+            if self._glimpse is None:
+                self.feedback_message = "no glimpse of the marker to follow"
+                return Status.FAILURE
+        reason = self.bb.failure_reason
+        status = super().update()
+        if status == Status.FAILURE:
+            self.bb.failure_reason = reason  # no viewpoint there is not the mission's end
+            self._done()
+        elif self.target is not None:
+            self.feedback_message = f"glimpse at {np.round(self._glimpse, 2)}: {self.feedback_message}"
+        return status
 
 
 class Recover(_Node):

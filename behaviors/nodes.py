@@ -33,6 +33,7 @@ BB_DEFAULTS = {
     "grid": None,  # perception.mapping.OccupancyGrid
     "new_images": [],  # images delivered at this tick
     "marker": None,  # MarkerEstimate of the target, once detected
+    "marker_glimpse": None,  # world (x, y) of the target's latest detection too oblique to use (its pose unknown)
     "goal": None,  # (x, y, yaw) standoff goal
     "stuck": False,  # set by a navigator that cannot move, cleared by Recover
     "explored": False,  # no reachable frontier left
@@ -250,7 +251,7 @@ class DetectAruco(_Node):
     """Runs the detector on every new image; target detections become world-frame observations."""
 
     READ = ("new_images",)
-    WRITE = ("marker",)
+    WRITE = ("marker", "marker_glimpse")
 
     def __init__(self, name: str, target_id: int, config: DetectionConfig | None = None):
         super().__init__(name)
@@ -320,11 +321,13 @@ class DetectAruco(_Node):
             return None
         # the angle between the marker's normal and the line of sight (from the marker to the camera)
         cos_view = -float(T_cam_marker[:3, 2] @ T_cam_marker[:3, 3]) / max(dist, 1e-9)
-        if cos_view < np.cos(np.radians(self.config.max_view_angle)):
-            self.oblique += 1
-            return None
         T_world_base = se3_from_se2(self.slam.pose_at(img.stamp))
         T_world_marker = T_world_base @ np.asarray(img.T_base_cam) @ T_cam_marker
+        if cos_view < np.cos(np.radians(self.config.max_view_angle)):
+            # its position holds (the ambiguity is in the tilt): Inspect_Glimpse goes to look at it squarely
+            self.oblique += 1
+            self.bb.marker_glimpse = T_world_marker[:2, 3].copy()
+            return None
         n = T_world_marker[:2, 2]
         if np.linalg.norm(n) < 0.5:  # marker lying flat: no usable facing direction
             return None

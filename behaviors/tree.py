@@ -17,7 +17,8 @@ Mission (Parallel, succeeds with Task)
             │   ├── Standoff_Goal
             │   ├── Navigate_or_Recover (Selector): Navigate_To_Marker, Recover
             │   └── Confirm_Arrival   (counts its time only while the camera is fresh)
-            └── Explore (Selector): Explore_Frontiers, Inspect_Surfaces, Recover
+            └── Explore (Selector): Inspect_Glimpse (the target seen too obliquely: look at it squarely),
+                                    Explore_Frontiers, Inspect_Surfaces, Recover
 ```
 Selectors and sequences have no memory: every tick re-checks ``Marker_Known?`` first, so a marker detected
 during exploration pre-empts exploring at the next tick.
@@ -32,7 +33,14 @@ import py_trees
 
 from behaviors.event_nodes import EventFeatures
 from behaviors.frontiers import CoverageConfig, FrontierConfig
-from behaviors.navigation import ExploreFrontiers, InspectSurfaces, NavConfig, NavigateToGoal, Recover
+from behaviors.navigation import (
+    ExploreFrontiers,
+    InspectGlimpse,
+    InspectSurfaces,
+    NavConfig,
+    NavigateToGoal,
+    Recover,
+)
 from behaviors.nodes import (
     CameraCoverageUpdate,
     ComputeStandoffGoal,
@@ -86,6 +94,7 @@ def build_task(cfg: TreeConfig, max_sim_time: float) -> py_trees.behaviour.Behav
         "Explore",
         memory=False,
         children=[
+            InspectGlimpse("Inspect_Glimpse", cfg.planner, cfg.explore_controller, cfg.nav),
             ExploreFrontiers("Explore_Frontiers", cfg.frontier, cfg.planner, cfg.explore_controller, cfg.nav),
             InspectSurfaces("Inspect_Surfaces", cfg.planner, cfg.explore_controller, cfg.nav),
             Recover("Recover_Explore"),

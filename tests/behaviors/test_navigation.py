@@ -133,3 +133,26 @@ def test_explore_blacklists_a_frontier_without_progress_and_takes_the_next():
     assert ex.target is not None and np.sign(ex.target[0] - 15.0) == -np.sign(
         first[0] - 15.0
     )  # the other end
+
+
+def test_inspect_glimpse_looks_at_the_surface_where_the_marker_was_glimpsed(room_bb, monkeypatch):
+    from behaviors.navigation import InspectGlimpse
+
+    BB.set("/failure_reason", None)
+    ins = InspectGlimpse("glimpse")
+    ins.setup(robot=ScriptedRobot())
+    BB.set("/marker_glimpse", None)
+    assert tick(ins) == Status.FAILURE and ins.target is None  # nothing glimpsed: the explorers run
+    glimpse = np.array([6.0, 2.1])  # on the right wall's piece y in [1.3, 2.3]
+    BB.set("/marker_glimpse", glimpse)
+    assert tick(ins) == Status.RUNNING
+    assert np.hypot(*(ins.target.point - glimpse)) <= 0.6
+    assert ins.target.viewpoint[0] < 6.0 and abs(np.cos(ins.target.viewpoint[2]) - 1.0) < 0.3  # in front, facing it
+    # no path to it: given up, the glimpse handled and not followed again; not the mission's end
+    ins.stop(Status.INVALID)
+    monkeypatch.setattr(navigation, "plan_path", NoPathFirst(10**6, navigation.plan_path))
+    statuses = [tick(ins) for _ in range(4)]
+    assert statuses[-1] == Status.FAILURE and len(ins.handled) == 1
+    assert BB.get("/failure_reason") is None
+    BB.set("/marker_glimpse", glimpse + [0.0, 0.2])  # the same place again
+    assert tick(ins) == Status.FAILURE and len(ins.handled) == 1
