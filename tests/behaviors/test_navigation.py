@@ -147,7 +147,9 @@ def test_inspect_glimpse_looks_at_the_surface_where_the_marker_was_glimpsed(room
     BB.set("/marker_glimpse", glimpse)
     assert tick(ins) == Status.RUNNING
     assert np.hypot(*(ins.target.point - glimpse)) <= 0.6
-    assert ins.target.viewpoint[0] < 6.0 and abs(np.cos(ins.target.viewpoint[2]) - 1.0) < 0.3  # in front, facing it
+    assert (
+        ins.target.viewpoint[0] < 6.0 and abs(np.cos(ins.target.viewpoint[2]) - 1.0) < 0.3
+    )  # in front, facing it
     # no path to it: given up, the glimpse handled and not followed again; not the mission's end
     ins.stop(Status.INVALID)
     monkeypatch.setattr(navigation, "plan_path", NoPathFirst(10**6, navigation.plan_path))
