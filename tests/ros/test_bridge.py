@@ -142,11 +142,22 @@ def bridge(world_file, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def static(bridge):
-    """Three seconds of sim time with the robot standing still."""
+    """At least three seconds of sim time with the robot standing still, two of them received here (on a loaded
+    machine the probe's discovery can take the first 1.7 s of sim time)."""
     probe, proc, log = bridge
+
+    def received() -> float:
+        clock = probe.msgs["/clock"]
+        return _secs(clock[-1].clock) - _secs(clock[0].clock) if clock else 0.0
+
     probe.spin_until(
-        lambda: proc.poll() is not None or probe.sim_time >= 3.0 and probe.msgs["/detector/poses"],
-        "3 s of sim time",
+        lambda: (
+            proc.poll() is not None
+            or probe.sim_time >= 3.0
+            and received() >= 2.0
+            and probe.msgs["/detector/poses"]
+        ),
+        "3 s of sim time, 2 s of it received",
     )
     assert proc.poll() is None, log.read_text()
     return probe
