@@ -388,55 +388,89 @@ class InspectSurfaces(_Node):
 
 class InspectGlimpse(InspectSurfaces):
     """The target seen only too obliquely to use (``marker_glimpse``, from Detect_ArUco): before exploring on, go
-    to the viewpoint in front of the unseen surface there (:class:`InspectSurfaces`' viewpoints within ``radius``
-    of the glimpse), so that the camera sees it squarely. One visit per glimpse: a glimpse within ``radius`` of
-    one already handled is not followed again. FAILURE without a glimpse to follow (the explorers after it run).
+    to the viewpoints in front of the unseen surfaces there, so that the camera sees the marker squarely.
+
+    The surfaces looked at are :class:`InspectSurfaces`' targets within ``radius`` of the glimpse that the glimpsing
+    camera saw obliquely, as it saw the marker: their normal towards that camera, at least ``min_angle`` from its
+    line of sight (a box's face seen square-on from there would have shown the marker squarely). At most
+    ``max_visits`` viewpoints per glimpse; a glimpse within ``radius`` of one already handled is not followed
+    again. FAILURE without a glimpse to follow or a viewpoint for it (the explorers after it run; a glimpse
+    without a viewpoint stays pending, looked at again as the map grows).
 
     A marker seen at 75 deg has a known position but an ambiguous facing; a 1.7 Hz camera that loses frames may
     not pass it at a better angle for minutes (an office under harsh faults ran out of time after such a glimpse)."""
 
     READ = (*InspectSurfaces.READ, "marker_glimpse")
 
-    def __init__(self, name: str, planner=None, controller=None, nav=None, radius: float = 0.6):
+    def __init__(
+        self,
+        name: str,
+        planner=None,
+        controller=None,
+        nav=None,
+        radius: float = 0.6,
+        min_angle: float = 45.0,
+        max_visits: int = 3,
+    ):
         super().__init__(name, planner, controller, nav)
-        self.radius = float(radius)
+        self.radius, self.min_angle, self.max_visits = float(radius), float(min_angle), int(max_visits)
         self.handled: list[np.ndarray] = []  # glimpses followed (or with no viewpoint)
-        self._glimpse: np.ndarray | None = None
+        self._glimpse: np.ndarray | None = None  # (marker x, y, camera x, y)
+        self._visits = 0
 
     def _new_glimpse(self) -> np.ndarray | None:
         g = self.bb.marker_glimpse
-        if g is None or any(np.hypot(*(np.asarray(g) - h)) < self.radius for h in self.handled):
+        if g is None or any(np.hypot(*(np.asarray(g[:2]) - h)) < self.radius for h in self.handled):
             return None
         return np.asarray(g, dtype=np.float64)
 
     def _targets(self, pose) -> list[InspectionTarget]:
         g = self._glimpse
-        return [
-            t for t in super()._targets(pose) if g is not None and np.hypot(*(t.point - g)) <= self.radius
-        ]
+        if g is None:
+            return []
+        out = []
+        for t in super()._targets(pose):
+            sight = g[2:] - t.point
+            cos = float(t.normal @ sight) / max(float(np.hypot(*sight)), 1e-9)
+            if np.hypot(*(t.point - g[:2])) <= self.radius and 0.0 < cos <= np.cos(
+                np.radians(self.min_angle)
+            ):
+                out.append(t)
+        return out
 
     def _give_up_target(self) -> None:
         super()._give_up_target()
-        self._done()
+        self._visits += 1
+        if self._visits >= self.max_visits:
+            self._done()
 
     def _done(self) -> None:
         if self._glimpse is not None:
-            self.handled.append(self._glimpse)
-        self._glimpse = None
+            self.handled.append(self._glimpse[:2].copy())
+        self._glimpse, self._visits = None, 0
 
     def update(self) -> Status:
         if self.target is None:
-            self._glimpse = self._new_glimpse()
+            g = self._new_glimpse()
+            if g is not None and (
+                self._glimpse is None or np.hypot(*(g[:2] - self._glimpse[:2])) >= self.radius
+            ):
+                self._glimpse, self._visits = g, 0  # a new place (the latest glimpse wins)
+            elif g is not None:
+                self._glimpse[2:] = g[2:]  # the same place: the latest camera
             if self._glimpse is None:
                 self.feedback_message = "no glimpse of the marker to follow"
                 return Status.FAILURE
         reason = self.bb.failure_reason
         status = super().update()
         if status == Status.FAILURE:
-            self.bb.failure_reason = reason  # no viewpoint there is not the mission's end
-            self._done()
-        elif self.target is not None:
-            self.feedback_message = f"glimpse at {np.round(self._glimpse, 2)}: {self.feedback_message}"
+            # no viewpoint there (yet: the map may not reach the marker's front) is not the mission's end; the
+            # glimpse stays pending, looked at again every ``recheck`` s, until a viewpoint was visited
+            self.bb.failure_reason = reason
+            if self._visits > 0:
+                self._done()
+        elif self.target is not None and self._glimpse is not None:
+            self.feedback_message = f"glimpse at {np.round(self._glimpse[:2], 2)}: {self.feedback_message}"
         return status
 
 

@@ -33,7 +33,9 @@ BB_DEFAULTS = {
     "grid": None,  # perception.mapping.OccupancyGrid
     "new_images": [],  # images delivered at this tick
     "marker": None,  # MarkerEstimate of the target, once detected
-    "marker_glimpse": None,  # world (x, y) of the target's latest detection too oblique to use (its pose unknown)
+    # the target's latest detection too oblique to use (its facing unknown): world (x, y) of the marker and of the
+    # camera that saw it
+    "marker_glimpse": None,
     "goal": None,  # (x, y, yaw) standoff goal
     "stuck": False,  # set by a navigator that cannot move, cleared by Recover
     "explored": False,  # no reachable frontier left
@@ -326,7 +328,8 @@ class DetectAruco(_Node):
         if cos_view < np.cos(np.radians(self.config.max_view_angle)):
             # its position holds (the ambiguity is in the tilt): Inspect_Glimpse goes to look at it squarely
             self.oblique += 1
-            self.bb.marker_glimpse = T_world_marker[:2, 3].copy()
+            cam = T_world_base @ np.asarray(img.T_base_cam)
+            self.bb.marker_glimpse = np.array([*T_world_marker[:2, 3], *cam[:2, 3]])
             return None
         n = T_world_marker[:2, 2]
         if np.linalg.norm(n) < 0.5:  # marker lying flat: no usable facing direction

@@ -143,18 +143,30 @@ def test_inspect_glimpse_looks_at_the_surface_where_the_marker_was_glimpsed(room
     ins.setup(robot=ScriptedRobot())
     BB.set("/marker_glimpse", None)
     assert tick(ins) == Status.FAILURE and ins.target is None  # nothing glimpsed: the explorers run
-    glimpse = np.array([6.0, 2.1])  # on the right wall's piece y in [1.3, 2.3]
+    # on the right wall's piece y in [1.3, 2.3], seen from (5.0, 0.2): 62 deg from the wall's normal
+    glimpse = np.array([6.0, 2.1, 5.0, 0.2])
     BB.set("/marker_glimpse", glimpse)
     assert tick(ins) == Status.RUNNING
-    assert np.hypot(*(ins.target.point - glimpse)) <= 0.6
+    assert np.hypot(*(ins.target.point - glimpse[:2])) <= 0.6
     assert (
         ins.target.viewpoint[0] < 6.0 and abs(np.cos(ins.target.viewpoint[2]) - 1.0) < 0.3
     )  # in front, facing it
     # no path to it: given up, the glimpse handled and not followed again; not the mission's end
     ins.stop(Status.INVALID)
     monkeypatch.setattr(navigation, "plan_path", NoPathFirst(10**6, navigation.plan_path))
-    statuses = [tick(ins) for _ in range(4)]
+    statuses = [tick(ins) for _ in range(6)]
     assert statuses[-1] == Status.FAILURE and len(ins.handled) == 1
     assert BB.get("/failure_reason") is None
-    BB.set("/marker_glimpse", glimpse + [0.0, 0.2])  # the same place again
+    BB.set("/marker_glimpse", glimpse + [0.0, 0.2, 0.0, 0.0])  # the same place again
     assert tick(ins) == Status.FAILURE and len(ins.handled) == 1
+
+
+def test_inspect_glimpse_skips_surfaces_the_camera_saw_square_on(room_bb):
+    """Seen square-on from (3.0, 2.0), a marker on that wall would have been read: no surface there to look at."""
+    from behaviors.navigation import InspectGlimpse
+
+    ins = InspectGlimpse("glimpse")
+    ins.setup(robot=ScriptedRobot())
+    BB.set("/marker_glimpse", np.array([6.0, 2.1, 3.0, 2.0]))
+    assert tick(ins) == Status.FAILURE and ins.target is None
+    assert not ins.handled  # pending: the map may yet show a surface there
