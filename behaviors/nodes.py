@@ -323,13 +323,12 @@ class DetectAruco(_Node):
             return None
         # the angle between the marker's normal and the line of sight (from the marker to the camera)
         cos_view = -float(T_cam_marker[:3, 2] @ T_cam_marker[:3, 3]) / max(dist, 1e-9)
-        T_world_base = se3_from_se2(self.slam.pose_at(img.stamp))
-        T_world_marker = T_world_base @ np.asarray(img.T_base_cam) @ T_cam_marker
+        T_world_cam = se3_from_se2(self.slam.pose_at(img.stamp)) @ np.asarray(img.T_base_cam)
+        T_world_marker = T_world_cam @ T_cam_marker
         if cos_view < np.cos(np.radians(self.config.max_view_angle)):
             # its position holds (the ambiguity is in the tilt): Inspect_Glimpse goes to look at it squarely
             self.oblique += 1
-            cam = T_world_base @ np.asarray(img.T_base_cam)
-            self.bb.marker_glimpse = np.array([*T_world_marker[:2, 3], *cam[:2, 3]])
+            self.bb.marker_glimpse = np.array([*T_world_marker[:2, 3], *T_world_cam[:2, 3]])
             return None
         n = T_world_marker[:2, 2]
         if np.linalg.norm(n) < 0.5:  # marker lying flat: no usable facing direction
@@ -411,11 +410,11 @@ class SensorsFresh(_Node):
     def update(self) -> Status:
         ages = self.bb.sensor_age
         c = self.config
-        limit = {"camera": ("camera_timeout", c.camera_timeout)}
-        over = {k: a for k, a in (ages or {}).items() if a > limit.get(k, ("timeout", c.timeout))[1]}
+        limit_key = {k: "camera_timeout" if k == "camera" else "timeout" for k in ages or {}}
+        over = {k: a for k, a in (ages or {}).items() if a > getattr(c, limit_key[k])}
         if over:
             name, age = max(over.items(), key=lambda kv: kv[1])
-            key, lim = limit.get(name, ("timeout", c.timeout))
+            key, lim = limit_key[name], getattr(c, limit_key[name])
             self.robot.stop()
             self.bb.failure_reason = f"{name} stale for {age:.1f} s (tree.stale.{key} {lim:g} s)"
             self.feedback_message = self.bb.failure_reason

@@ -84,8 +84,9 @@ def summarise(session, wall: float, cpu: float) -> dict:
     s["stale_pauses"] = guard.pauses if guard is not None else 0
     sensors = next((b for b in session.root.iterate() if b.name == "Sensors_To_BB"), None)
     s["lidar_speckles_dropped"] = sensors.speckles if sensors is not None else 0
-    # ids other than the target's that the detector read (distractors of its dictionary): ignored
+    # target detections too oblique to use (tree.detection.max_view_angle)
     s["oblique_detections_dropped"] = session.tree.detect.oblique
+    # ids other than the target's that the detector read (distractors of its dictionary): ignored
     s["other_marker_detections"] = {str(k): v for k, v in sorted(session.tree.detect.others.items())}
     return s
 

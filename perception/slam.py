@@ -605,33 +605,26 @@ class ScanMatchingSlam:
         c = self.config
         if c.matcher == "small_gicp":
             res = self._match_small_gicp(pts, init)
-            cand = se2_from_matrix(res.T)
-            corr = se2_compose(se2_inverse(predicted), cand)
-            ok = (
-                res.converged
-                and res.inlier_fraction >= c.min_inlier_fraction
-                and np.hypot(corr[0], corr[1]) <= c.max_correction_translation
-                and abs(corr[2]) <= max_rotation
+        else:
+            res = icp_2d(
+                pts,
+                self._tree,
+                self._target,
+                init=init,
+                max_correspondence=c.max_correspondence,
+                min_correspondence=c.min_correspondence,
+                max_iterations=c.max_iterations,
+                target_normals=self._normals,
+                prior_weight=prior_weight,
+                degeneracy_threshold=c.degeneracy_threshold if c.metric == "point_to_line" else 0.0,
+                remap_degenerate=c.degeneracy_remap,
+                oriented_normals=c.reject_back_faces and c.metric == "point_to_line",
             )
-            return res, cand, bool(ok)
-        res = icp_2d(
-            pts,
-            self._tree,
-            self._target,
-            init=init,
-            max_correspondence=c.max_correspondence,
-            min_correspondence=c.min_correspondence,
-            max_iterations=c.max_iterations,
-            target_normals=self._normals,
-            prior_weight=prior_weight,
-            degeneracy_threshold=c.degeneracy_threshold if c.metric == "point_to_line" else 0.0,
-            remap_degenerate=c.degeneracy_remap,
-            oriented_normals=c.reject_back_faces and c.metric == "point_to_line",
-        )
         cand = se2_from_matrix(res.T)
         corr = se2_compose(se2_inverse(predicted), cand)  # accept only plausible corrections
         ok = (
-            res.inlier_fraction >= c.min_inlier_fraction
+            (res.converged or c.matcher != "small_gicp")  # the library's own verdict counts too
+            and res.inlier_fraction >= c.min_inlier_fraction
             and np.hypot(corr[0], corr[1]) <= c.max_correction_translation
             and abs(corr[2]) <= max_rotation
         )

@@ -14,7 +14,7 @@ Moving bodies (the robot itself) are not drawn: the forward camera never sees it
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
@@ -37,9 +37,11 @@ class Scene:
     tex_rc: np.ndarray  # N x 3 x 2 float (row, col) texel coordinates of the vertices
     # T x (S + 1) x (S + 1) summed-area tables of the (padded, grey) textures: sat[t, i, j] = texture t[:i, :j].sum()
     sat: np.ndarray
+    # bounding spheres of the triangles (centroid, farthest vertex), derived: the view-frustum test in render()
+    centres: np.ndarray = field(init=False)
+    radii: np.ndarray = field(init=False)
 
     def __post_init__(self):
-        # bounding spheres of the triangles (centroid, farthest vertex): the view-frustum test in render()
         centres = self.tris.mean(axis=1)
         object.__setattr__(self, "centres", centres)
         object.__setattr__(self, "radii", np.linalg.norm(self.tris - centres[:, None, :], axis=2).max(axis=1))
