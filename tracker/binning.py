@@ -3,20 +3,44 @@ by a count the tracker sets bin by bin (``adaptive``, §5: :mod:`tracker.adaptiv
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import numpy as np
 
 from tracker.config import BinningConfig
 
 
-class EventFrame(NamedTuple):
-    image: np.ndarray  # H x W uint8, 255 where an event fired (either polarity)
-    t_start: float
-    t_end: float
-    t: float  # the time given to this frame's tracks (BinningConfig.timestamp)
-    n_events: int
-    index: int  # running number of the frame
+class EventFrame:
+    """One bin of events: ``block[start:start + n_events]``, the events of frames binned together sharing one
+    ``block``. ``image`` (H x W uint8, 255 where an event fired, either polarity) is built on first use unless the
+    binner filled it already: the ``fast`` backend registers from the events themselves (:mod:`tracker.fast`)."""
+
+    __slots__ = ("block", "start", "n_events", "t_start", "t_end", "t", "index", "sensor_size", "_image")
+
+    def __init__(self, block, start, n_events, t_start, t_end, t, index, sensor_size, image=None) -> None:
+        self.block = block  # the structured event array this frame's events are a slice of
+        self.start = int(start)
+        self.n_events = int(n_events)
+        self.t_start = t_start
+        self.t_end = t_end
+        self.t = t  # the time given to this frame's tracks (BinningConfig.timestamp)
+        self.index = index  # running number of the frame
+        self.sensor_size = sensor_size
+        self._image = image
+
+    @property
+    def events(self) -> np.ndarray:
+        return self.block[self.start : self.start + self.n_events]
+
+    @property
+    def image(self) -> np.ndarray:
+        if self._image is None:
+            self._image = event_image(self.events, self.sensor_size)
+        return self._image
+
+    def __repr__(self) -> str:
+        return (
+            f"EventFrame(index={self.index}, t={self.t}, t_start={self.t_start}, t_end={self.t_end}, "
+            f"n_events={self.n_events})"
+        )
 
 
 def event_image(events: np.ndarray, sensor_size: tuple[int, int]) -> np.ndarray:
@@ -29,8 +53,7 @@ def event_image(events: np.ndarray, sensor_size: tuple[int, int]) -> np.ndarray:
 
 def fill_frames(images: np.ndarray, x: np.ndarray, y: np.ndarray, starts: np.ndarray) -> None:
     """Mark the events of frame j, ``x[starts[j]:starts[j + 1]]`` and ``y[...]``, with 255 in ``images[j]`` (K x H x W
-    uint8, zeros), all frames in one vectorised assignment. :data:`tracker.fast.fill_frames_compiled` is the same loop
-    compiled (one pass, no index arrays), used with the ``fast`` backend."""
+    uint8, zeros), all frames in one vectorised assignment."""
     k, h, w = images.shape
     a, b = starts[0], starts[-1]
     flat = (
@@ -48,8 +71,9 @@ class Binner:
     that would hold no event (a gap in the recording) are skipped.
 
     The frames completed by one :meth:`push` are built together: their images are the slices of one K x H x W array
-    (one allocation per push, not per frame), filled in one pass by ``fill`` (:func:`fill_frames`, or its compiled
-    twin); an image is the same as :func:`event_image` of the frame's events."""
+    (one allocation per push, not per frame), filled in one pass by ``fill`` (:func:`fill_frames`); an image is the
+    same as :func:`event_image` of the frame's events. With ``fill`` None (the ``fast`` backend, which registers from
+    the events) an image is built only when asked for (:class:`EventFrame`)."""
 
     def __init__(self, cfg: BinningConfig, sensor_size: tuple[int, int], fill=fill_frames) -> None:
         self.cfg = cfg
@@ -64,22 +88,27 @@ class Binner:
 
     def _make(self, ev: np.ndarray, t_start: float, t_end: float) -> EventFrame:
         t = 0.5 * (t_start + t_end) if self.cfg.timestamp == "mid" else t_end
-        frame = EventFrame(event_image(ev, self.sensor_size), t_start, t_end, t, int(ev.size), self._index)
+        frame = EventFrame(ev, 0, ev.size, t_start, t_end, t, self._index, self.sensor_size)
         self._index += 1
         return frame
 
     def _make_all(self, buf: np.ndarray, starts: list[int], t_start: list[float], t_end: list[float]):
-        """The frames of ``buf[starts[j]:starts[j + 1]]``, from t_start[j] to t_end[j], images filled in one pass."""
+        """The frames of ``buf[starts[j]:starts[j + 1]]``, from t_start[j] to t_end[j]; with a ``fill``, their images
+        are filled in one pass."""
         if not t_start:
             return []
-        w, h = self.sensor_size
-        images = np.zeros((len(t_start), h, w), dtype=np.uint8)
-        self._fill(images, buf["x"], buf["y"], np.asarray(starts, dtype=np.int64))
+        images = None
+        if self._fill is not None:
+            w, h = self.sensor_size
+            images = np.zeros((len(t_start), h, w), dtype=np.uint8)
+            self._fill(images, buf["x"], buf["y"], np.asarray(starts, dtype=np.int64))
         mid = self.cfg.timestamp == "mid"
         frames = []
         for j, (a, b) in enumerate(zip(t_start, t_end)):
             t = 0.5 * (a + b) if mid else b
-            frames.append(EventFrame(images[j], a, b, t, starts[j + 1] - starts[j], self._index))
+            img = None if images is None else images[j]
+            n = starts[j + 1] - starts[j]
+            frames.append(EventFrame(buf, starts[j], n, a, b, t, self._index, self.sensor_size, img))
             self._index += 1
         return frames
 

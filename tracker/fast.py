@@ -28,9 +28,12 @@ iteration keeps every correspondence the next update would be the identity, so t
 from __future__ import annotations
 
 from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.core.extending import intrinsic
 
 from tracker.config import IcpConfig, TrackingConfig
 from tracker.discard import Discarded, apply_discard, move_and_discard_arrays, rule_args
@@ -297,11 +300,104 @@ def _icp(
     return r00, r01, r10, r11, t0, t1, fitness, rmse, it
 
 
+@njit(cache=True, inline="always")
+def _feature(pix, npix, k, A, s, rf2, rc2, max_iter, rel_fit, rel_rmse, translation, min_data, grid, inv_cell,
+             sx, sy, jm, acc):  # fmt: skip
+    """Data points (§3.3.1) and ICP (§3.3.2) of live feature k, whose model is in slot s and moved by ``A[k]``: the
+    event pixels of its patch are ``pix[:npix]`` (``y * w + x``, in increasing order: row by row, as a scan of the
+    patch reads them; ``(y << 16) | x``, shifts instead of divisions). Returns (ok, the 2 x 3 transform model -> data in the current frame as six numbers, data
+    points, fitness, rmse, ICP iterations)."""
+    origin, dims, cell_base, start, cxy = grid
+    o0, o1, nx, ny, base = origin[s, 0], origin[s, 1], dims[s, 0], dims[s, 1], cell_base[s]
+    a00, a01, a10, a11 = A[k, 0, 0], A[k, 0, 1], A[k, 1, 0], A[k, 1, 1]
+    ta0, ta1 = A[k, 0, 2], A[k, 1, 2]
+    det_a = a00 * a11 - a01 * a10
+    b00, b01, b10, b11 = a11 / det_a, -a01 / det_a, -a10 / det_a, a00 / det_a  # A^-1 (not A^T: A drifts)
+    # §3.3.1: event pixels of the patch, those within rf of a model point, in the model's detection frame
+    n = 0
+    nc = 0
+    err = 0.0
+    for i in range(8):
+        acc[i] = 0.0
+    for q in range(npix):
+        y = pix[q] >> 16
+        x = pix[q] & 0xFFFF
+        dx = x - ta0
+        dy = y - ta1
+        px = b00 * dx + b01 * dy
+        py = b10 * dx + b11 * dy
+        j, d2 = _nearest(px, py, o0, o1, nx, ny, base, start, cxy, inv_cell)
+        if d2 < rf2:
+            sx[n] = px
+            sy[n] = py
+            # the nearest model point is also the ICP's first correspondence (it starts at the identity)
+            if d2 < rc2:
+                jm[n] = j
+                nc += 1
+                err += d2
+                _accumulate(acc, px - o0, py - o1, cxy[j, 0] - o0, cxy[j, 1] - o1)
+            else:
+                jm[n] = -1
+            n += 1
+    if n < min_data or (
+        not translation and (_collinear(sx, sy, n) or _singular_start(sx, sy, jm, cxy, n, o0, o1))
+    ):
+        return False, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, n, 0.0, 0.0, 0
+    # §3.3.2: ICP from the identity, data points onto model points
+    fitness = nc / n
+    rmse = np.sqrt(err / nc) if nc > 0 else 0.0
+    r00, r01, r10, r11, t0, t1, fitness, rmse, it = _icp(
+        sx,
+        sy,
+        n,
+        nc,
+        fitness,
+        rmse,
+        s,
+        grid,
+        inv_cell,
+        rc2,
+        max_iter,
+        rel_fit,
+        rel_rmse,
+        translation,
+        acc,
+        jm,
+    )
+    if r00 * r11 - r01 * r10 < 0 or fitness == 0.0:  # mirrored, or nothing matched
+        return False, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, n, fitness, rmse, it
+    # model -> data in the current frame: A T0^-1 A^-1, with T0 = (R, t) found in the detection frame
+    i00, i01, i10, i11 = r00, r10, r01, r11  # R^-1 = R^T (R is built from cos / sin)
+    j0 = -(i00 * t0 + i01 * t1)
+    j1 = -(i10 * t0 + i11 * t1)
+    # C = R_A T0^-1 (linear part), then C A^-1
+    c00 = a00 * i00 + a01 * i10
+    c01 = a00 * i01 + a01 * i11
+    c10 = a10 * i00 + a11 * i10
+    c11 = a10 * i01 + a11 * i11
+    # translation: R_A (T0^-1 (-A^-1 t_A)) + t_A = C (-A_lin^-1 t_A) + R_A j + t_A
+    g0 = -(b00 * ta0 + b01 * ta1)
+    g1 = -(b10 * ta0 + b11 * ta1)
+    return (
+        True,
+        c00 * b00 + c01 * b10,
+        c00 * b01 + c01 * b11,
+        c00 * g0 + c01 * g1 + a00 * j0 + a01 * j1 + ta0,
+        c10 * b00 + c11 * b10,
+        c10 * b01 + c11 * b11,
+        c10 * g0 + c11 * g1 + a10 * j0 + a11 * j1 + ta1,
+        n,
+        fitness,
+        rmse,
+        it,
+    )
+
+
 @njit(cache=True)
 def _register(image, centers, A, slots, half, rf2, rc2, max_iter, rel_fit, rel_rmse, translation, min_data, grid,
               inv_cell):  # fmt: skip
-    """Data points and ICP of every feature; returns the fields of a BatchRegistration and the ICP iterations."""
-    origin, dims, cell_base, start, cxy = grid
+    """Data points and ICP of every feature on an event image; returns the fields of a BatchRegistration and the
+    ICP iterations."""
     n_k = len(centers)
     h, w = image.shape
     T_out = np.zeros((n_k, 3, 3))
@@ -310,99 +406,138 @@ def _register(image, centers, A, slots, half, rf2, rc2, max_iter, rel_fit, rel_r
     fit_out = np.zeros(n_k)
     rmse_out = np.zeros(n_k)
     n_max = (2 * half + 1) * (2 * half + 1)
+    pix = np.empty(n_max, np.int64)
     sx = np.empty(n_max)
     sy = np.empty(n_max)
     jm = np.empty(n_max, np.int64)
     acc = np.empty(8)
     n_iter = np.zeros(n_k, np.int64)
     for k in range(n_k):
-        for i in range(3):
-            T_out[k, i, i] = 1.0
-        s = slots[k]
-        o0, o1, nx, ny, base = origin[s, 0], origin[s, 1], dims[s, 0], dims[s, 1], cell_base[s]
-        a00, a01, a10, a11 = A[k, 0, 0], A[k, 0, 1], A[k, 1, 0], A[k, 1, 1]
-        ta0, ta1 = A[k, 0, 2], A[k, 1, 2]
-        det_a = a00 * a11 - a01 * a10
-        b00, b01, b10, b11 = a11 / det_a, -a01 / det_a, -a10 / det_a, a00 / det_a  # A^-1 (not A^T: A drifts)
-        # §3.3.1: event pixels of the patch, those within rf of a model point, in the model's detection frame
         cx = int(np.rint(centers[k, 0]))
         cy = int(np.rint(centers[k, 1]))
-        n = 0
-        nc = 0
-        err = 0.0
-        for i in range(8):
-            acc[i] = 0.0
+        npix = 0
         for y in range(max(cy - half, 0), min(cy + half + 1, h)):
             for x in range(max(cx - half, 0), min(cx + half + 1, w)):
-                if image[y, x] == 0:
-                    continue
-                dx = x - ta0
-                dy = y - ta1
-                px = b00 * dx + b01 * dy
-                py = b10 * dx + b11 * dy
-                j, d2 = _nearest(px, py, o0, o1, nx, ny, base, start, cxy, inv_cell)
-                if d2 < rf2:
-                    sx[n] = px
-                    sy[n] = py
-                    # the nearest model point is also the ICP's first correspondence (it starts at the identity)
-                    if d2 < rc2:
-                        jm[n] = j
-                        nc += 1
-                        err += d2
-                        _accumulate(acc, px - o0, py - o1, cxy[j, 0] - o0, cxy[j, 1] - o1)
-                    else:
-                        jm[n] = -1
-                    n += 1
-        n_data[k] = n
-        if n < min_data or (
-            not translation and (_collinear(sx, sy, n) or _singular_start(sx, sy, jm, cxy, n, o0, o1))
-        ):
-            continue
-        # §3.3.2: ICP from the identity, data points onto model points
-        fitness = nc / n
-        rmse = np.sqrt(err / nc) if nc > 0 else 0.0
-        r00, r01, r10, r11, t0, t1, fitness, rmse, n_iter[k] = _icp(
-            sx,
-            sy,
-            n,
-            nc,
-            fitness,
-            rmse,
-            s,
-            grid,
-            inv_cell,
-            rc2,
-            max_iter,
-            rel_fit,
-            rel_rmse,
-            translation,
-            acc,
-            jm,
-        )
-        fit_out[k] = fitness
-        rmse_out[k] = rmse
-        if r00 * r11 - r01 * r10 < 0 or fitness == 0.0:  # mirrored, or nothing matched
-            continue
-        ok[k] = True
-        # model -> data in the current frame: A T0^-1 A^-1, with T0 = (R, t) found in the detection frame
-        i00, i01, i10, i11 = r00, r10, r01, r11  # R^-1 = R^T (R is built from cos / sin)
-        j0 = -(i00 * t0 + i01 * t1)
-        j1 = -(i10 * t0 + i11 * t1)
-        # C = R_A T0^-1 (linear part), then C A^-1
-        c00 = a00 * i00 + a01 * i10
-        c01 = a00 * i01 + a01 * i11
-        c10 = a10 * i00 + a11 * i10
-        c11 = a10 * i01 + a11 * i11
-        T_out[k, 0, 0] = c00 * b00 + c01 * b10
-        T_out[k, 0, 1] = c00 * b01 + c01 * b11
-        T_out[k, 1, 0] = c10 * b00 + c11 * b10
-        T_out[k, 1, 1] = c10 * b01 + c11 * b11
-        # translation: R_A (T0^-1 (-A^-1 t_A)) + t_A = C (-A_lin^-1 t_A) + R_A j + t_A
-        g0 = -(b00 * ta0 + b01 * ta1)
-        g1 = -(b10 * ta0 + b11 * ta1)
-        T_out[k, 0, 2] = c00 * g0 + c01 * g1 + a00 * j0 + a01 * j1 + ta0
-        T_out[k, 1, 2] = c10 * g0 + c11 * g1 + a10 * j0 + a11 * j1 + ta1
+                if image[y, x] != 0:
+                    pix[npix] = (y << 16) | x
+                    npix += 1
+        ok[k], t00, t01, t02, t10, t11, t12, n_data[k], fit_out[k], rmse_out[k], n_iter[k] = _feature(
+            pix, npix, k, A, slots[k], rf2, rc2, max_iter, rel_fit, rel_rmse, translation, min_data, grid,
+            inv_cell, sx, sy, jm, acc,
+        )  # fmt: skip
+        T_out[k, 0, 0], T_out[k, 0, 1], T_out[k, 0, 2] = t00, t01, t02
+        T_out[k, 1, 0], T_out[k, 1, 1], T_out[k, 1, 2] = t10, t11, t12
+        T_out[k, 2, 2] = 1.0
     return T_out, n_data, ok, fit_out, rmse_out, n_iter
+
+
+@intrinsic
+def _trailing_zeros(typingctx, v):
+    """Count of trailing zero bits of a uint64 (LLVM's cttz; v != 0)."""
+
+    def codegen(context, builder, signature, args):
+        return builder.cttz(args[0], ir.Constant(ir.IntType(1), 1))
+
+    return types.uint64(types.uint64), codegen
+
+
+@njit(cache=True, inline="always")
+def _patch_pixels(bits, cx_f, cy_f, half, w, h, pix):
+    """The event pixels of the patch around (cx_f, cy_f) (rounded, clipped to the image), read from the bit image
+    ``bits`` row by row and left to right into ``pix`` as ``(y << 16) | x``; returns their number."""
+    cx = int(np.rint(cx_f))
+    cy = int(np.rint(cy_f))
+    x0, x1 = max(cx - half, 0), min(cx + half, w - 1)
+    last = bits.shape[1] - 1
+    n = 0
+    for y in range(max(cy - half, 0), min(cy + half + 1, h)):
+        for xs in range(x0, x1 + 1, 32):  # up to 32 pixels of the row at a time, any patch size
+            word = xs >> 6
+            off = np.uint64(xs & 63)
+            v = bits[y, word] >> off
+            if off > 0 and word < last:
+                v |= bits[y, word + 1] << (np.uint64(64) - off)
+            v &= (np.uint64(1) << np.uint64(min(x1 - xs + 1, 32))) - np.uint64(1)
+            while v:
+                pix[n] = (y << 16) | (xs + int(_trailing_zeros(v)))
+                n += 1
+                v &= v - np.uint64(1)
+    return n
+
+
+@njit(cache=True)
+def _run_frames(x, y, starts, t, t_end, j0, j1, w, h, centers, A, starved, slots, ids, n_live, half, rf2, rc2,
+                max_iter, rel_fit, rel_rmse, translation, min_data, grid, inv_cell, m, max_step, max_starved,
+                min_live, stop_t, bits, out_ids, out_xy, row_end, dropped):  # fmt: skip
+    """Event frames ``j0 .. j1 - 1`` of one block of events (frame j: events ``starts[j]:starts[j + 1]`` of ``x``,
+    ``y``, stamped ``t[j]``), registered and discarded (§3.3, §3.4) one after the other in one call, straight from
+    the events: no event image is built.
+
+    The live features are the first ``n_live`` entries of ``centers``, ``A``, ``starved``, ``slots`` and ``ids``,
+    moved and compacted in place frame by frame. The rows of the survivors of frame j (id, corner) are appended to
+    ``out_ids`` / ``out_xy``, ``row_end[j - j0]`` ends them; ``dropped`` adds the discards by reason (data points,
+    step, border). The run stops before a frame ending at or after ``stop_t`` (a reinitialisation frame is then
+    due), and after a frame that leaves no feature or fewer than ``min_live``. Returns (frames done, live features).
+
+    A frame's events are set as bits of ``bits`` (H x ceil(W / 64) uint64, zero, zeroed again after the frame):
+    each feature reads its patch's event pixels from there row by row, as a scan of the event image would, for
+    the same numbers as :func:`_register` on :func:`tracker.binning.event_image` and
+    :func:`tracker.discard.move_and_discard_arrays`, bit for bit."""
+    n_max = (2 * half + 1) * (2 * half + 1)
+    pix = np.empty(n_max, np.int64)
+    sx = np.empty(n_max)
+    sy = np.empty(n_max)
+    jm = np.empty(n_max, np.int64)
+    acc = np.empty(8)
+    r = 0
+    done = 0
+    K = n_live
+    for j in range(j0, j1):
+        if t_end[j] >= stop_t:
+            break
+        for i in range(starts[j], starts[j + 1]):  # the frame's event pixels as bits
+            xi = np.uint64(x[i])
+            bits[y[i], xi >> np.uint64(6)] |= np.uint64(1) << (xi & np.uint64(63))
+        # registration and §3.4, the survivors compacted in place
+        kept = 0
+        for k in range(K):
+            n = _patch_pixels(bits, centers[k, 0], centers[k, 1], half, w, h, pix)
+            ok, t00, t01, t02, t10, t11, t12, _, _, _, _ = _feature(
+                pix, n, k, A, slots[k], rf2, rc2, max_iter, rel_fit, rel_rmse, translation, min_data, grid,
+                inv_cell, sx, sy, jm, acc,
+            )  # fmt: skip
+            x0, y0 = centers[k, 0], centers[k, 1]
+            xn = t00 * x0 + t01 * y0 + t02
+            yn = t10 * x0 + t11 * y0 + t12
+            st = 0 if ok else starved[k] + 1
+            if not ok and st > max_starved:
+                dropped[0] += 1
+                continue
+            if ok and max_step > 0 and np.hypot(xn - x0, yn - y0) > max_step:
+                dropped[1] += 1
+                continue
+            if ok and (xn < m or xn > w - 1 - m or yn < m or yn > h - 1 - m):
+                dropped[2] += 1
+                continue
+            for b in range(3):  # T A, T's last row (0, 0, 1), term by term as move_and_discard_arrays
+                a0, a1, a2 = A[k, 0, b], A[k, 1, b], A[k, 2, b]
+                A[kept, 0, b] = t00 * a0 + t01 * a1 + t02 * a2
+                A[kept, 1, b] = t10 * a0 + t11 * a1 + t12 * a2
+                A[kept, 2, b] = 0.0 * a0 + 0.0 * a1 + 1.0 * a2
+            centers[kept, 0], centers[kept, 1] = xn, yn
+            starved[kept], slots[kept], ids[kept] = st, slots[k], ids[k]
+            out_ids[r] = ids[kept]
+            out_xy[r, 0], out_xy[r, 1] = xn, yn
+            r += 1
+            kept += 1
+        K = kept
+        for i in range(starts[j], starts[j + 1]):
+            bits[y[i], np.uint64(x[i]) >> np.uint64(6)] = 0
+        row_end[j - j0] = r
+        done += 1
+        if K == 0 or K < min_live:
+            break
+    return done, K
 
 
 def _radius(tracking: TrackingConfig, icp: IcpConfig) -> float:
@@ -493,13 +628,60 @@ def icp_fast(source: np.ndarray, target: np.ndarray, cfg: IcpConfig):
     return T, float(fitness), float(rmse), bool(r00 * r11 - r01 * r10 < 0)
 
 
-@njit(cache=True)
-def fill_frames_compiled(images, x, y, starts):
-    """:func:`tracker.binning.fill_frames` compiled: one pass over the events, no index arrays."""
-    for j in range(len(starts) - 1):
-        img = images[j]
-        for i in range(starts[j], starts[j + 1]):
-            img[y[i], x[i]] = 255
+class FrameRun(NamedTuple):
+    """What :func:`run_frames` did: ``frames`` event frames; frame i's rows (the ids and corners of its survivors) are
+    ``ids[row_end[i - 1]:row_end[i]]`` and ``xy[...]``; the features it discarded, by reason."""
+
+    frames: int
+    ids: np.ndarray
+    xy: np.ndarray
+    row_end: np.ndarray
+    dropped: Discarded
+
+
+def run_frames(
+    block: np.ndarray,
+    starts: np.ndarray,
+    t: np.ndarray,
+    t_end: np.ndarray,
+    bank: FeatureBank,
+    half: int,
+    tracking: TrackingConfig,
+    icp: IcpConfig,
+    sensor_size: tuple[int, int],
+    bits: np.ndarray,
+    min_live: float,
+    stop_t: float,
+) -> FrameRun:
+    """Consecutive event frames of one event ``block`` (frame j: ``block[starts[j]:starts[j + 1]]`` stamped
+    ``t[j]``, ending at ``t_end[j]``) registered and discarded in one compiled call (:func:`_run_frames`), until a
+    frame leaves no feature or fewer than ``min_live``, or before the first frame ending at or after ``stop_t``.
+    The bank ends as the per-frame path (:func:`register_and_discard_fast` on each frame's image) leaves it; its
+    arrays are replaced, never changed in place. ``bits`` is a zeroed H x ceil(W / 64) uint64 scratch (kept zeroed)."""
+    n_frames = len(t)
+    k = len(bank)
+    if n_frames == 0 or k == 0:
+        return FrameRun(0, np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros(0, np.int64), Discarded(0, 0, 0))
+    *params, radius = _params(half, tracking, icp)
+    w, h = sensor_size
+    centers, A = bank.centers.copy(), bank.A.copy()
+    starved, slots, ids = bank.starved.copy(), bank.slots.copy(), bank.ids.copy()
+    out_ids = np.empty(n_frames * k, np.int64)
+    out_xy = np.empty((n_frames * k, 2))
+    row_end = np.zeros(n_frames, np.int64)
+    dropped = np.zeros(3, np.int64)
+    m, _, _, max_step, max_starved = rule_args(tracking, half, sensor_size)
+    done, k = _run_frames(
+        block["x"], block["y"], starts, t, t_end, 0, n_frames, int(w), int(h), centers, A, starved, slots, ids, k,
+        *params, _index(bank, radius), 1.0 / CELL, m, max_step, max_starved, float(min_live), float(stop_t), bits,
+        out_ids, out_xy, row_end, dropped,
+    )  # fmt: skip
+    bank.centers, bank.A, bank.starved = centers[:k], A[:k], starved[:k]
+    bank.slots, bank.ids = slots[:k], ids[:k]
+    rows = int(row_end[done - 1]) if done else 0
+    return FrameRun(
+        done, out_ids[:rows], out_xy[:rows], row_end[:done], Discarded(*(int(v) for v in dropped))
+    )
 
 
 # §3.4 (tracker.discard), the same function compiled: ~10 us per event frame instead of ~80 us in numpy (60 features)

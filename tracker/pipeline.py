@@ -130,6 +130,13 @@ class Tracker:
         self.frames = frames
         self.backend = load_backend(config.backend)
         self.binner = Binner(config.binning, sensor_size, self.backend.fill_frames)
+        # frames run in one compiled call where no per-frame step of Python is asked for (tracker.fast.run_frames)
+        watch = config.binning.mode == "adaptive" or config.tracking.overlap_check
+        self._run_frames = None if watch else self.backend.run_frames
+        # a bit per pixel (tracker.fast.run_frames)
+        self._bits = (
+            np.zeros((sensor_size[1], -(-sensor_size[0] // 64)), np.uint64) if self._run_frames else None
+        )
         self.bank = FeatureBank()  # the live features, as arrays
         self.stats = TrackerStats()
         self.adaptive = AdaptiveBinSize(config.binning) if config.binning.mode == "adaptive" else None
@@ -166,7 +173,7 @@ class Tracker:
         self.stats.events += events.size
         if self.adaptive is not None:
             return self._step_adaptive()
-        return [r for f in frames if (r := self._process(f)) is not None]
+        return self._process_all(frames)
 
     def _step_adaptive(self) -> list[FrameResult]:
         """binning.mode "adaptive": one bin at a time, each sized from the registrations before it."""
@@ -183,7 +190,7 @@ class Tracker:
 
     def flush(self) -> list[FrameResult]:
         """Process the last, incomplete event frame."""
-        return [r for f in self.binner.flush() if (r := self._process(f)) is not None]
+        return self._process_all(self.binner.flush())
 
     @property
     def features(self) -> list[Feature]:
@@ -291,17 +298,86 @@ class Tracker:
                 self.stats.dropped[reason] += n
         self._emit(ef.t, bank.ids, bank.centers)
         self._live.append((ef.t, len(bank)))
+        reinit = self._after_registration(ef) or reinit
+        return FrameResult(ef, bank.ids, bank.centers, reinit)  # the bank replaces, never mutates, its arrays
+
+    def _after_registration(self, ef: EventFrame) -> bool:
+        """A pending (re)initialisation whose frame the events have reached, or §3.4's: too few features left, so
+        reinitialise on the frame closest to this event frame. True when features were adopted."""
+        cfg = self.config
         if self._need_init:
-            reinit = self._try_initialise(ef.t_end) or reinit
-        elif len(bank) < cfg.reinit.min_fraction * self._n_init:
-            # §3.4: too few features left: reinitialise on the frame closest to this event frame
+            return self._try_initialise(ef.t_end)
+        if len(self.bank) < cfg.reinit.min_fraction * self._n_init:
             self._need_init = True
             self._trigger_t = ef.t_end
             self._pending = None
             if not cfg.reinit.keep_tracks:
-                bank.clear()
-            reinit = self._try_initialise(ef.t_end) or reinit
-        return FrameResult(ef, bank.ids, bank.centers, reinit)  # the bank replaces, never mutates, its arrays
+                self.bank.clear()
+            return self._try_initialise(ef.t_end)
+        return False
+
+    def _process_all(self, frames: list[EventFrame]) -> list[FrameResult]:
+        """The event frames of one push: runs of them in one compiled call (``self._run_frames``) while features are
+        live and no reinitialisation frame falls within them, the others one by one (:meth:`_process`)."""
+        out: list[FrameResult] = []
+        j = 0
+        while j < len(frames):
+            if self._run_frames is not None and len(self.bank):
+                stop_t = self._reinit_frame_time()
+                if frames[j].t_end < stop_t:
+                    results = self._run(frames[j:], stop_t)
+                    out += results
+                    j += len(results)
+                    continue
+            if (r := self._process(frames[j])) is not None:
+                out.append(r)
+            j += 1
+        return out
+
+    def _reinit_frame_time(self) -> float:
+        """The time of the intensity frame a pending (re)initialisation waits for (inf: none, or none yet)."""
+        if not self._need_init:
+            return np.inf
+        if self._pending is None:
+            self._pending = self._choose_frame(self._trigger_t)
+        return np.inf if self._pending is None else float(self._pending.t)
+
+    def _run(self, frames: list[EventFrame], stop_t: float) -> list[FrameResult]:
+        """Consecutive frames of one block in one compiled call, up to the first that leaves too few features (it
+        ends with :meth:`_after_registration`, as in :meth:`_process`) or before one ending at ``stop_t``."""
+        cfg, bank = self.config, self.bank
+        block = frames[0].block  # the frames of one push share it (tracker.binning.Binner)
+        starts = np.array([f.start for f in frames] + [frames[-1].start + frames[-1].n_events], np.int64)
+        t = np.array([f.t for f in frames])
+        t_end = np.array([f.t_end for f in frames])
+        min_live = -np.inf if self._need_init else cfg.reinit.min_fraction * self._n_init
+        t0 = time.perf_counter()
+        run = self._run_frames(
+            block, starts, t, t_end, bank, cfg.detection.half, cfg.tracking, cfg.icp, self.sensor_size, self._bits,
+            min_live, stop_t,
+        )  # fmt: skip
+        self.stats.seconds["registration"] += time.perf_counter() - t0
+        n = run.frames
+        self.stats.event_frames += n
+        for reason, k in zip(run.dropped._fields, run.dropped):
+            self.stats.dropped[reason] += k
+        if len(run.ids):
+            rows = np.empty((len(run.ids), 4))
+            rows[:, 0] = run.ids
+            rows[:, 1] = np.repeat(t[:n], np.diff(run.row_end, prepend=0))
+            rows[:, 2:] = run.xy
+            self._rows.append(rows)
+        live = np.diff(run.row_end, prepend=0)
+        self._live += list(zip(t[:n].tolist(), live.tolist()))
+        out = []
+        a = 0
+        for i in range(n - 1):
+            b = int(run.row_end[i])
+            out.append(FrameResult(frames[i], run.ids[a:b], run.xy[a:b], False))
+            a = b
+        reinit = self._after_registration(frames[n - 1])
+        out.append(FrameResult(frames[n - 1], bank.ids, bank.centers, reinit))
+        return out
 
     def _check_displacements(self, ef: EventFrame, ids: np.ndarray, centers: np.ndarray) -> None:
         """After an event frame's registration: the features' positions feed the adaptive bin size

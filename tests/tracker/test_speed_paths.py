@@ -7,7 +7,6 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from tracker import fast
 from tracker.backends import _then_discard, load_backend
 from tracker.binning import Binner, event_image, fill_frames
 from tracker.config import BinningConfig, preset
@@ -48,7 +47,7 @@ def _reference_frames(ev, cfg):
     return out
 
 
-@pytest.mark.parametrize("fill", [fill_frames, fast.fill_frames_compiled], ids=["numpy", "compiled"])
+@pytest.mark.parametrize("fill", [fill_frames, None], ids=["filled", "on demand"])
 @pytest.mark.parametrize(
     "cfg",
     [BinningConfig(events_per_bin=300), BinningConfig(mode="duration", duration=0.013, timestamp="end")],
@@ -67,33 +66,45 @@ def test_the_binner_builds_each_frame_as_event_image_of_its_events(fill, cfg):
     assert len(frames) == len(ref) > 10
     for k, (f, (e, t0, t1)) in enumerate(zip(frames, ref)):
         np.testing.assert_array_equal(f.image, event_image(e, SIZE))
+        np.testing.assert_array_equal(f.events, e)
         assert (f.t_start, f.t_end, f.n_events, f.index) == (t0, t1, e.size, k)
         assert f.t == (0.5 * (t0 + t1) if cfg.timestamp == "mid" else t1)
-    frames[0].image[:] = 7  # frames of one push share one array, but not their pixels
+    frames[0].image[:] = 7  # frames of one push may share one array, but not their pixels
     np.testing.assert_array_equal(frames[1].image, event_image(ref[1][0], SIZE))
 
 
 @pytest.mark.parametrize("name", ["default", "paper"])
-def test_the_fused_registration_and_discard_equals_the_two_calls(rects_40_20, name):
+@pytest.mark.parametrize("chunk", [20000, 777])
+def test_frames_run_in_one_call_equal_the_fused_and_the_two_calls_per_frame(rects_40_20, name, chunk):
+    """The fast backend's three paths, bit for bit: runs of event frames registered from the events in one compiled
+    call (tracker.fast.run_frames, the default), the fused registration + discard of each frame's event image, and
+    the registration and the discard as two calls."""
     ev, frames, _ = rects_40_20
     cfg = replace(preset(name), backend="fast")
 
-    def run(backend=None):
+    def run(backend=None, in_runs=True):
         tracker = Tracker(cfg, (240, 180), ListFrameSource([ArrayFrame(t, i) for t, i in frames]))
         if backend is not None:
             tracker.backend = backend
-        for i in range(0, ev.size, 20000):
-            tracker.step(ev[i : i + 20000])
+        if not in_runs:
+            tracker._run_frames = None
+        for i in range(0, ev.size, chunk):
+            tracker.step(ev[i : i + chunk])
         tracker.flush()
         return tracker
 
-    fused = run()
+    runs = run()
+    fused = run(in_runs=False)
     b = load_backend("fast")
-    two_calls = run(b._replace(register_and_discard=_then_discard(b.register_bank, b.discard_arrays)))
-    assert len(fused.tracks) > 500
-    np.testing.assert_array_equal(fused.tracks, two_calls.tracks)
-    assert fused.stats.dropped == two_calls.stats.dropped
-    assert name == "default" or sum(fused.stats.dropped.values()) > 0  # the paper preset drops features here
+    two_calls = run(b._replace(register_and_discard=_then_discard(b.register_bank, b.discard_arrays)), False)
+    assert len(runs.tracks) > 500
+    for other in (fused, two_calls):
+        np.testing.assert_array_equal(runs.tracks, other.tracks)
+        np.testing.assert_array_equal(runs.live, other.live)
+        timeless = {"seconds": 0, "events_per_second": 0}
+        assert runs.stats.to_dict() | timeless == other.stats.to_dict() | timeless
+    # the paper preset drops features here and reinitialises often: runs stop for each and go on after it
+    assert name == "default" or (sum(runs.stats.dropped.values()) > 0 and runs.stats.initialisations > 10)
 
 
 def test_the_fast_and_reference_registration_paths_give_the_same_tracks_end_to_end(rects_40_20):
