@@ -29,9 +29,9 @@ wall clock also counts the time other processes hold the core) and wall time. ``
 events/s over the floor's, each the median of ``--repeats`` runs, for the ``default`` preset (``fast`` backend) and the
 paper preset on the ``fast`` backend; the load average is printed with them.
 
-``--profile`` prints, for the default and paper presets on the fast backend, the compiled registration replayed
-alone per event frame (whole kernel, data points only, an empty call), the reinitialisations' cost, and a cProfile of
-one run, then stops.
+``--profile`` prints, for the default and paper presets on the fast backend, the compiled kernel (runs of event
+frames registered from the events) replayed alone, the registration stage around it, the reinitialisations' cost,
+and a cProfile of one run, then stops.
 
 **Backend agreement** (``paper_agree_*``): the paper preset exactly (integer corners and model points), open3d against
 fast, compared row by row by id and time: the same set of (id, t) rows, and the mean and largest distance over them.
@@ -196,21 +196,24 @@ def floor_and_trackers(events, frames, sensor_size, gt, duration: float, repeats
     return out
 
 
-def _replay(kernel, calls, edit=None) -> float:
-    """CPU seconds per call of ``kernel`` over recorded argument lists (best of three), ``edit`` applied to each."""
+def _replay(kernel, calls) -> float:
+    """CPU seconds of ``kernel`` over recorded argument lists (best of three; its in-place arguments copied anew
+    before each pass, outside the timing)."""
     best = float("inf")
     for _ in range(3):
+        fresh = [[a.copy() if isinstance(a, np.ndarray) else a for a in args] for args in calls]
         c0 = time.process_time()
-        for args in calls:
-            kernel(*(edit(list(args)) if edit else args))
+        for args in fresh:
+            kernel(*args)
         best = min(best, time.process_time() - c0)
-    return best / max(len(calls), 1)
+    return best
 
 
 def profile_stages(events, frames, sensor_size, name: str = "default") -> None:
-    """cProfile of one run of the fast tracker (preset ``name``), then its compiled registration replayed alone per
-    event frame: the whole kernel, data points only (ICP skipped), and an empty call (dispatch); reinitialisation
-    (detection, adoption and the search grids) timed around its calls. CPU time."""
+    """cProfile of one run of the fast tracker (preset ``name``), then its compiled kernel (runs of event frames,
+    :func:`tracker.fast._run_frames`) replayed alone, against the registration stage around it (the Python of the
+    runs, the frames registered one by one while a reinitialisation frame is due); reinitialisation (detection,
+    adoption and the search grids) timed around its calls. CPU time."""
     import cProfile
     import pstats
 
@@ -220,8 +223,15 @@ def profile_stages(events, frames, sensor_size, name: str = "default") -> None:
 
     cfg = replace(preset(name), backend="fast")
     src = lambda: ListFrameSource([ArrayFrame(t, i) for t, i in frames])  # noqa: E731
-    calls, spent = [], {"adopt": 0.0, "grids": 0.0}
-    kernel, build, adopt = fast._register_discard, fast._build_index, Tracker._adopt
+    calls, spent = [], {"adopt": 0.0, "grids": 0.0, "run_frames": 0.0}
+    kernel, wrapper, build, adopt = fast._run_frames, fast.run_frames, fast._build_index, Tracker._adopt
+
+    def record(*args):  # the arguments as the call found them (the kernel moves the features in place)
+        before = [a.copy() if isinstance(a, np.ndarray) else a for a in args]
+        out = kernel(*args)
+        before[6] = out[0]  # j1: the frames this call did
+        calls.append(before)
+        return out
 
     def timed(key, f):
         def g(*a, **k):
@@ -232,23 +242,27 @@ def profile_stages(events, frames, sensor_size, name: str = "default") -> None:
 
         return g
 
-    fast._register_discard = lambda *a: calls.append(a) or kernel(*a)
+    fast._run_frames = record
     fast._build_index, Tracker._adopt = timed("grids", build), timed("adopt", adopt)
     try:
         res = track_events(events, src(), sensor_size, cfg)
     finally:
-        fast._register_discard, fast._build_index, Tracker._adopt = kernel, build, adopt
-    n = len(calls)
-    k = sum(len(a[1]) for a in calls)
+        fast._run_frames, fast._build_index, Tracker._adopt = kernel, build, adopt
+    fast.run_frames = timed("run_frames", wrapper)
+    try:
+        c0 = time.process_time()
+        track_events(events, src(), sensor_size, cfg)
+        total = time.process_time() - c0
+    finally:
+        fast.run_frames = wrapper
+    n = sum(a[6] for a in calls)
+    live = float(res.live[:, 1].mean()) if len(res.live) else 0.0
     full = _replay(kernel, calls)
-    data_only = _replay(
-        kernel, calls, lambda a: a[:12] + [10**9] + a[13:]
-    )  # min_data: no feature reaches ICP
-    empty = _replay(kernel, calls[:200], lambda a: [a[0], a[1][:0], a[2][:0], a[3][:0], a[4][:0]] + a[5:])
+    frames_run = res.stats["event_frames"]
     print(
-        f"[profile {name}] {n} event frames, {k / max(n, 1):.1f} live features per frame; compiled registration "
-        f"{1e6 * full:.1f} us per frame ({1e6 * full * n / max(k, 1):.2f} us per feature): data points "
-        f"{1e6 * (data_only - empty):.1f} us, ICP {1e6 * (full - data_only):.1f} us, dispatch {1e6 * empty:.1f} us; "
+        f"[profile {name}] {frames_run} event frames, {n} of them in {len(calls)} compiled runs: kernel "
+        f"{1e6 * full / max(n, 1):.1f} us per frame ({live:.1f} live features a frame), "
+        f"{full:.3f} s; the runs with their Python {spent['run_frames']:.3f} s; whole tracker {total:.3f} s CPU; "
         f"{res.stats['initialisations']} (re)initialisations: detection {res.stats['seconds']['detection']:.3f} s "
         f"wall, adoption {spent['adopt']:.3f} s CPU, search grids {spent['grids']:.3f} s CPU"
     )

@@ -273,8 +273,23 @@ def _raster(tris, rc, colors, tex_id, sat, fx, fy, cx, cy, rgb, depth):
         # perspective-correct texture coordinates: r = (w . r_k/z_k) / (w . 1/z_k), numerator and denominator affine
         r0, r1, r2 = rc[i, 0, 0] * iz0, rc[i, 1, 0] * iz1, rc[i, 2, 0] * iz2
         q0, q1, q2 = rc[i, 0, 1] * iz0, rc[i, 1, 1] * iz1, rc[i, 2, 1] * iz2
+        # w0 and w1 along a row are affine in px: the row's span where all three weights can be >= 0, widened by a
+        # pixel against rounding; the exact test below decides each pixel, so the image is the same as a scan of
+        # the whole bounding box (an edge nearly parallel to the rows, |slope| < 1e-9, does not narrow the span)
+        s0, s1 = (v1 - v2) * inv, (v2 - v0) * inv
+        s2 = -(s0 + s1)
         for py in range(ya, yb + 1):
-            for px in range(xa, xb + 1):
+            e0 = (u1 * (v2 - py) - (v1 - py) * u2) * inv
+            e1 = (u2 * (v0 - py) - (v2 - py) * u0) * inv
+            lo, hi = float(xa), float(xb)
+            for e, sl in ((e0, s0), (e1, s1), (1.0 - e0 - e1, s2)):
+                if sl > 1e-9:
+                    lo = max(lo, -e / sl - 1.0)
+                elif sl < -1e-9:
+                    hi = min(hi, -e / sl + 1.0)
+            if lo > hi:
+                continue
+            for px in range(max(xa, int(math.floor(lo))), min(xb, int(math.ceil(hi))) + 1):
                 w0 = ((u1 - px) * (v2 - py) - (v1 - py) * (u2 - px)) * inv
                 w1 = ((u2 - px) * (v0 - py) - (v2 - py) * (u0 - px)) * inv
                 w2 = 1.0 - w0 - w1
