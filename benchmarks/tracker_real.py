@@ -7,7 +7,10 @@ With no argument: the three recordings of ../shared/data/events_real plus the sy
 
 - A recording with intensity frames (the DAVIS346): reference tracks from KLT on the frames (Shi-Tomasi corners,
   pyramidal LK, kept where the forward-backward error is < 0.3 px), and te_5 / feature age of the tracker against
-  them, for each filter setting (none, hot-pixels, flicker, both: events removed and the effect on the tracks).
+  them, for each filter setting (none, hot-pixels, flicker, both: events removed and the effect on the tracks);
+  and te_5 / age_5 against KLT started at the tracker's own tracks (``*_own_klt``: the protocol of
+  uzh-rpg/rpg_feature_tracking_analysis, which EKLT's evaluation uses), which leaves out the offset between the
+  tracker's corners and the independent KLT corners that the first figure counts as error.
 - A recording without frames (Prophesee): the tracker with ``init.source: events``: features, mean track length,
   events/s, for no filter and both filters.
 - A synthetic sequence (exact ground truth, gt_tracks.txt): te_5 / age_5 against the ground truth with APS init and
@@ -32,7 +35,7 @@ sys.path.insert(0, str(ROOT))
 
 from tracker.config import build_config, parse_set, preset  # noqa: E402
 from tracker.formats import load_dataset  # noqa: E402
-from tracker.gt_estimate import KltConfig, estimate_gt_tracks_klt  # noqa: E402
+from tracker.gt_estimate import KltConfig, estimate_gt_tracks_klt, klt_tracks_from  # noqa: E402
 from tracker.metrics import MetricsError, evaluate_tracks  # noqa: E402
 from tracker.pipeline import ListFrameSource, track_events  # noqa: E402
 from tracker.sources import tracking_inputs  # noqa: E402
@@ -100,6 +103,15 @@ def score(tracks: np.ndarray, ref: np.ndarray) -> dict:
     return {"te_5": s["te_5"], "age_5": s["age_5"], "matched": s["n_matched"]}
 
 
+def own_klt_score(frames, tracks: np.ndarray) -> dict:
+    """te_5 / age_5 against KLT started at the tracker's own tracks (rpg_feature_tracking_analysis's protocol, kept
+    where the forward-backward error is < 0.3 px): the tracking alone, without the offset between the tracker's
+    corners and the independent KLT reference's."""
+    ref = klt_tracks_from(frames, tracks, KltConfig(), fb_max=FB_MAX_PX) if len(tracks) else np.zeros((0, 4))
+    s = score(tracks, ref)
+    return {"te_5_own_klt": s["te_5"], "age_5_own_klt": s["age_5"], "matched_own_klt": s["matched"]}
+
+
 def with_filters(cfg, flags: dict):
     return replace(cfg, filters=replace(cfg.filters, **flags))
 
@@ -131,6 +143,7 @@ def bench_recording(path: Path, base, name: str) -> list[dict]:
         return rows
     if ref is not None:
         n_ref = len(np.unique(ref[:, 0]))
+        frames = [(f.t, f.load()) for f in ds.frames]
         for fname, flags in FILTERS.items():
             row, tracks = run_one(ds, with_filters(base, flags))
             rows.append(
@@ -141,6 +154,7 @@ def bench_recording(path: Path, base, name: str) -> list[dict]:
                     "against": f"KLT reference ({n_ref} tracks)",
                     **row,
                     **score(tracks, ref),
+                    **own_klt_score(frames, tracks),
                 }
             )
         return rows
@@ -183,7 +197,7 @@ def main() -> int:
     run_one(warm, events_init(base))
     rows = []
     print(
-        f"{'recording':>40} {'init':>6} {'filters':>10} {'removed':>8} {'feat':>5} {'tracks':>6} {'len s':>6} {'te_5':>6} {'age_5':>6} {'ev/s':>9}  against"
+        f"{'recording':>40} {'init':>6} {'filters':>10} {'removed':>8} {'feat':>5} {'tracks':>6} {'len s':>6} {'te_5':>6} {'age_5':>6} {'ev/s':>9}  against; [te_5 / age_5 / matched against KLT from the tracks]"
     )
     for path in recs:
         for r in bench_recording(path, base, path.name):
@@ -191,7 +205,12 @@ def main() -> int:
             print(
                 f"{r['recording'][:40]:>40} {r['init']:>6} {r['filters']:>10} {r['events_removed']:8d} {r['features']:5d} "
                 f"{r['tracks']:6d} {r['mean_track_length_s']:6.3f} {_fmt(r.get('te_5'), '6.3f'):>6} "
-                f"{_fmt(r.get('age_5'), '6.3f'):>6} {_fmt(r['events_per_s'], '9.0f'):>9}  {r['against']}",
+                f"{_fmt(r.get('age_5'), '6.3f'):>6} {_fmt(r['events_per_s'], '9.0f'):>9}  {r['against']}"
+                + (
+                    f"; [{_fmt(r['te_5_own_klt'], '.3f')} / {_fmt(r['age_5_own_klt'], '.3f')} / {r['matched_own_klt']}]"
+                    if "te_5_own_klt" in r
+                    else ""
+                ),
                 flush=True,
             )
     print(json.dumps({"preset": args.preset, "set": args.set, "rows": rows}, default=float))

@@ -5,7 +5,9 @@
   features are matched to the new frame's Harris keypoints, a RANSAC homography is fitted to the matches, and the
   features are carried to the new frame by it (their descriptors are then recomputed there).
 - :func:`estimate_gt_tracks_klt`: pyramidal Lucas-Kanade on the frames, as uzh-rpg/rpg_feature_tracking_analysis
-  does (``config/KLT_params.yaml``: 21 x 21 window, one pyramid level).
+  does (``config/KLT_params.yaml``: 21 x 21 window, one pyramid level);
+- :func:`klt_tracks_from`: the same KLT started at the positions of given tracks (the protocol of
+  rpg_feature_tracking_analysis), to score a tracker's own tracks.
 
 Both return tracks as N x 4 arrays (id, t, x, y) at the frame times, like :mod:`tracker.tracks`.
 """
@@ -186,3 +188,52 @@ __all__ = [
     "estimate_gt_tracks_paper",
     "harris_dilated_corners",
 ]
+
+
+def klt_tracks_from(
+    frames: Sequence[tuple[float, np.ndarray]],
+    tracks: np.ndarray,
+    cfg: KltConfig = KltConfig(),
+    fb_max: float | None = None,
+) -> np.ndarray:
+    """KLT ground truth for given tracks (N x 4: id, t, x, y), as uzh-rpg/rpg_feature_tracking_analysis builds it
+    for EKLT's evaluation (``big_pun/tracker_init.py``, type ``tracks``): each track's position is interpolated at
+    the first frame at or after its start, and KLT follows that point from there, frame to frame, until it is lost.
+    The reference track keeps the track's id, so it scores the tracking itself, not where the tracker chose its
+    corners. A track that ends before that frame, or that KLT loses at once, has no reference. With ``fb_max`` (px),
+    a reference track is kept only when KLT run back from its last frame returns within ``fb_max`` of where it
+    started."""
+    from tracker.tracks import split_tracks
+
+    fr = _check_frames(frames)
+    times = np.array([t for t, _ in fr])
+    starts: dict[int, list[tuple[int, np.ndarray]]] = {}
+    for tid, tr in split_tracks(np.asarray(tracks, dtype=np.float64).reshape(-1, 4)).items():
+        j = int(np.searchsorted(times, tr[0, 0], side="left"))
+        if j == len(fr) or times[j] > tr[-1, 0]:
+            continue
+        p = np.array([np.interp(times[j], tr[:, 0], tr[:, 1]), np.interp(times[j], tr[:, 0], tr[:, 2])])
+        starts.setdefault(j, []).append((tid, p))
+    rows = []
+    for j, items in sorted(starts.items()):
+        ids = np.array([i for i, _ in items], dtype=np.float64)
+        fwd = split_tracks(estimate_gt_tracks_klt(fr[j:], cfg, initial=np.array([p for _, p in items])))
+        keep = {k for k, t in fwd.items() if len(t) > 1}  # KLT lost at once: nothing to score against
+        if fb_max is not None:
+            by_end: dict[int, list[int]] = {}
+            for k in keep:
+                by_end.setdefault(len(fwd[k]), []).append(k)
+            keep = set()
+            for n, ks in by_end.items():
+                back_frames = [(-t, g) for t, g in reversed(fr[j : j + n])]
+                back = split_tracks(
+                    estimate_gt_tracks_klt(back_frames, cfg, initial=np.array([fwd[k][-1, 1:] for k in ks]))
+                )
+                for m, k in enumerate(ks):
+                    b = back.get(m)
+                    if b is not None and len(b) == n and np.hypot(*(b[-1, 1:] - fwd[k][0, 1:])) < fb_max:
+                        keep.add(k)
+        for k in sorted(keep):
+            t = fwd[k]
+            rows.append(np.column_stack([np.full(len(t), ids[k]), t]))
+    return np.concatenate(rows) if rows else np.zeros((0, 4))

@@ -7,6 +7,7 @@ from tracker.gt_estimate import (
     estimate_gt_tracks_klt,
     estimate_gt_tracks_paper,
     harris_dilated_corners,
+    klt_tracks_from,
 )
 from tracker.tracks import split_tracks
 
@@ -114,3 +115,33 @@ def test_klt_is_exact_under_translation():
     frames = [(k / 22.0, cv2.warpPerspective(tex, S, (W, H))) for k, S in enumerate(shift)]
     e = errors_against_warps(estimate_gt_tracks_klt(frames), shift)
     assert np.median(e) < 0.05
+
+
+def test_klt_from_tracks_starts_at_each_track_and_keeps_its_id():
+    """KLT started where given tracks are at the first frame at or after their start (rpg_feature_tracking_analysis's
+    protocol): ids kept, the start interpolated along the track, followed with the scene; a track that ends before
+    any frame, and one on a blank patch, which KLT loses at once, get no reference."""
+    tex = scene_texture()
+    shift = [np.array([[1, 0, -240 + 3.1 * k], [0, 1, -180 + 1.7 * k], [0, 0, 1.0]]) for k in range(8)]
+    frames = [(k / 22.0, cv2.warpPerspective(tex, S, (W, H))) for k, S in enumerate(shift)]
+    v = np.array([3.1, 1.7])  # px a frame: the scene's motion in the image
+    img2, t2, t3 = frames[2][1], frames[2][0], frames[3][0]
+    corners = cv2.goodFeaturesToTrack(img2, 6, 0.01, 10).reshape(-1, 2).astype(np.float64)
+    rows = []
+    for i, c in enumerate(corners):  # each starts 0.01 s before frame 2, on its way to the corner
+        rows += [[10 + i, t2 - 0.01, *(c - 0.22 * v)], [10 + i, t3, *(c + v)]]
+    rows += [[50, 0.001, 100.0, 80.0], [50, 0.002, 100.0, 80.0]]  # ends before frame 1
+    flat = next(
+        (x, y)
+        for y in range(12, H - 12, 3)
+        for x in range(12, W - 12, 3)
+        if img2[y - 12 : y + 13, x - 12 : x + 13].std() == 0
+    )
+    rows += [[60, t2, *flat], [60, t3, *flat]]
+    got = split_tracks(klt_tracks_from(frames, np.array(rows, dtype=np.float64), fb_max=0.3))
+    assert set(got) == {10 + i for i in range(len(corners))}  # not 50 (no frame), not 60 (flat)
+    for i, c in enumerate(corners):
+        tr = got[10 + i]
+        assert tr[0, 0] == t2 and len(tr) == 6  # from frame 2 to the last
+        np.testing.assert_allclose(tr[0, 1:], c, atol=1e-9)  # interpolated along the track at frame 2's time
+        np.testing.assert_allclose(tr[1:, 1:] - tr[:-1, 1:], np.tile(v, (5, 1)), atol=0.05)

@@ -5,7 +5,7 @@ from synthetic import moving_rects
 
 from tracker.cli import main
 from tracker.io import Calibration, write_dataset
-from tracker.tracks import read_tracks
+from tracker.tracks import read_tracks, split_tracks
 
 
 def _dataset(tmp_path):
@@ -128,3 +128,28 @@ def test_eval_border_ends_gt_tracks_near_the_edge(tmp_path):
     age40 = json.loads(out40.read_text())["age_5"]
     assert age0 < 0.8 and age40 > 0.95
     assert main(["eval", str(est), "--gt", str(gt), "--out", str(out40), "--border", "40"]) == 2
+
+
+def test_eval_against_klt_started_at_the_tracks(tmp_path, capsys):
+    """No ground truth: ``--klt`` scores the tracks against KLT on the recording's frames started at each track; the
+    reference is written beside the JSON, with the tracks' ids. A recording with one frame is refused by name."""
+    ds = _dataset(tmp_path)
+    run = tmp_path / "run"
+    assert main([str(ds), "--out", str(run), "--quiet"]) == 0
+    tracks = read_tracks(run / "tracks.txt")
+    out = tmp_path / "eval" / "klt.json"
+    assert main(["eval", str(run / "tracks.txt"), "--klt", str(ds), "--out", str(out)]) == 0
+    ref = read_tracks(tmp_path / "eval" / "klt_klt_reference.txt")
+    assert set(np.unique(ref[:, 0])) <= set(np.unique(tracks[:, 0])) and len(np.unique(ref[:, 0])) >= 5
+    m = json.loads(out.read_text())
+    assert m["n_matched"] >= 5 and m["te_5"] < 1.0  # rectangles moving at 30 x 15 px/s: both follow them
+    # against the exact shift of the scene, the reference moves as the rectangles do between its first two frames
+    for _, r in split_tracks(ref).items():
+        if len(r) > 1:
+            np.testing.assert_allclose((r[1, 1:] - r[0, 1:]) / (r[1, 0] - r[0, 0]), [30.0, 15.0], atol=1.5)
+    one = tmp_path / "one"
+    one.mkdir()
+    (one / "images.txt").write_text((ds / "images.txt").read_text().splitlines()[0] + "\n")
+    (one / "images").symlink_to(ds / "images")
+    assert main(["eval", str(run / "tracks.txt"), "--klt", str(one), "--out", str(tmp_path / "x.json")]) == 2
+    assert "--klt" in capsys.readouterr().err and not (tmp_path / "x.json").exists()
