@@ -280,6 +280,8 @@ class DavisRig:
             from sim.world_spec import FLOOR_TILE
 
             scene = scene_from_spec(world.spec, FLOOR_TILE)
+        else:  # pybullet's TinyRenderer draws the pybullet bodies: the floor's tiles too
+            world.add_floor_tiles()
         # its own stream, spawned from the world's: the world's other sensors draw the same noise with or without it
         rng = world.rng.spawn(1)[0]
         self.davis = Davis(self.config, world.client, rng, scene, world.physics_hz)

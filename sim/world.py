@@ -124,6 +124,9 @@ class World:
         self._closed = False
         self.bounds = spec.bounds
         self._build_floor()
+        self._floor_tiles = False
+        if gui or self.camera_config.renderer == "tiny":
+            self.add_floor_tiles()
         for w in spec.walls:
             self._build_wall(w)
         for o in spec.obstacles:
@@ -249,6 +252,17 @@ class World:
         floor = self._body(col, -1, [(x0 + x1) / 2, (y0 + y1) / 2, -0.05])
         pb.changeDynamics(floor, -1, lateralFriction=1.0, physicsClientId=c)
         self.floor = floor
+        self._floor_extent = (x0, y0, x1, y1)
+
+    def add_floor_tiles(self) -> None:
+        """The floor's chequered tiles as pybullet bodies without collision shapes, for pybullet's own pictures (the
+        GUI, TinyRenderer); the project's rasteriser draws them from the spec. Built only when such a picture is
+        asked for: every body costs ``stepSimulation`` time, collision shape or not (a random office: 0.24 ms a
+        step with its 249 tiles, 0.06 ms without). Idempotent."""
+        if self._floor_tiles:
+            return
+        self._floor_tiles = True
+        x0, y0, x1, y1 = self._floor_extent
         s = FLOOR_TILE
         vis = [self._box_visual([s / 2, s / 2, 0.001], color) for color in FLOOR_COLORS]
         for i in range(math.ceil((x1 - x0) / s)):

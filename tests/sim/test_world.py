@@ -13,7 +13,7 @@ from sim.markers import aruco_dictionary
 from sim.sensors import CameraConfig, CameraImage, LidarConfig
 from sim.world import World, WorldFileError, load_world_spec, random_world_spec, spec_from_dict, spec_to_dict
 from sim.world_random import check_solvable, occupancy
-from sim.world_spec import MarkerBox, MarkerSpec, Wall, WorldSpec
+from sim.world_spec import FLOOR_TILE, MarkerBox, MarkerSpec, Wall, WorldSpec
 
 QUIET_LIDAR = LidarConfig(beams=8, rate_hz=0.01)
 
@@ -284,3 +284,30 @@ def test_cli_reports_a_bad_world_file(tmp_path, capsys):
     bad.write_text("robot: {start: [0, 0]}\nwalls: [{from: [0, 0]}]\n")
     assert main(["--world", str(bad), "--out", str(tmp_path / "o"), "--quiet"]) == 2
     assert "walls[0].to: required key is missing" in capsys.readouterr().err
+
+
+def _bodies_without_collision(world) -> int:
+    import pybullet as pb
+
+    n = pb.getNumBodies(physicsClientId=world.client)
+    return sum(pb.getCollisionShapeData(b, -1, physicsClientId=world.client) == () for b in range(n))
+
+
+def test_the_floor_tiles_are_pybullet_bodies_only_for_pybullet_pictures():
+    """With the rasteriser (the default) the floor's tiles are drawn from the spec and are no pybullet bodies (each
+    body costs physics time); TinyRenderer and the GUI need them, and a DAVIS on TinyRenderer adds them, once."""
+    from sim.davis import DavisConfig, DavisRig
+
+    spec = random_world_spec(1, "office")
+    with World(spec, seed=0) as raster_world:
+        base = _bodies_without_collision(raster_world)
+        DavisRig(raster_world, DavisConfig(renderer="tiny"))
+        tiled = _bodies_without_collision(raster_world)
+        raster_world.add_floor_tiles()
+        assert _bodies_without_collision(raster_world) == tiled
+    with World(spec, seed=0, camera=CameraConfig(renderer="tiny")) as tiny_world:
+        assert _bodies_without_collision(tiny_world) == tiled
+    x0, y0, x1, y1 = spec.bounds
+    nx = math.ceil((math.ceil(x1) - math.floor(x0) + 2) / FLOOR_TILE)
+    ny = math.ceil((math.ceil(y1) - math.floor(y0) + 2) / FLOOR_TILE)
+    assert tiled - base == nx * ny > 100
