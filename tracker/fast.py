@@ -394,6 +394,14 @@ def _feature(pix, npix, k, A, s, rf2, rc2, max_iter, rel_fit, rel_rmse, translat
 
 
 @njit(cache=True)
+def _scratch(half):
+    """Work arrays for one feature's data points and ICP at a time: its patch's event pixels, the data points (x, y),
+    their correspondences, and the ICP sums."""
+    n_max = (2 * half + 1) * (2 * half + 1)
+    return np.empty(n_max, np.int64), np.empty(n_max), np.empty(n_max), np.empty(n_max, np.int64), np.empty(8)
+
+
+@njit(cache=True)
 def _register(image, centers, A, slots, half, rf2, rc2, max_iter, rel_fit, rel_rmse, translation, min_data, grid,
               inv_cell):  # fmt: skip
     """Data points and ICP of every feature on an event image; returns the fields of a BatchRegistration and the
@@ -405,12 +413,7 @@ def _register(image, centers, A, slots, half, rf2, rc2, max_iter, rel_fit, rel_r
     ok = np.zeros(n_k, np.bool_)
     fit_out = np.zeros(n_k)
     rmse_out = np.zeros(n_k)
-    n_max = (2 * half + 1) * (2 * half + 1)
-    pix = np.empty(n_max, np.int64)
-    sx = np.empty(n_max)
-    sy = np.empty(n_max)
-    jm = np.empty(n_max, np.int64)
-    acc = np.empty(8)
+    pix, sx, sy, jm, acc = _scratch(half)
     n_iter = np.zeros(n_k, np.int64)
     for k in range(n_k):
         cx = int(np.rint(centers[k, 0]))
@@ -483,12 +486,7 @@ def _run_frames(x, y, starts, t, t_end, j0, j1, w, h, centers, A, starved, slots
     each feature reads its patch's event pixels from there row by row, as a scan of the event image would, for
     the same numbers as :func:`_register` on :func:`tracker.binning.event_image` and
     :func:`tracker.discard.move_and_discard_arrays`, bit for bit."""
-    n_max = (2 * half + 1) * (2 * half + 1)
-    pix = np.empty(n_max, np.int64)
-    sx = np.empty(n_max)
-    sy = np.empty(n_max)
-    jm = np.empty(n_max, np.int64)
-    acc = np.empty(8)
+    pix, sx, sy, jm, acc = _scratch(half)
     r = 0
     done = 0
     K = n_live
