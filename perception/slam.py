@@ -325,7 +325,8 @@ class SlamConfig:
     # right, the 1 %-off odometry is not) for 20 % better in a ring corridor (5.6 vs 7.1 cm); the odometry prior
     # (prior_weight) already holds such scans
     degeneracy_remap: bool = False
-    # Loop closure: every keyframe is matched against the keyframes before it (the sequential edge) and against
+    # Loop closure: every keyframe is matched against the keyframes before it (the sequential edge's information;
+    # its relative pose is the keyframes' own, see ScanMatchingSlam._sequential_edge) and against
     # earlier keyframes near its pose but far along the path (the loop edges, kept if the fit verifies); the
     # keyframe pose graph is optimised with GTSAM, and the submap and the grid are rebuilt from the corrected
     # keyframes (the grid from every scan, stored with its pose relative to its keyframe).
@@ -750,8 +751,15 @@ class ScanMatchingSlam:
         )
 
     def _sequential_edge(self, k: int) -> None:
-        """Edge k-1 -> k: keyframe k matched against the keyframes just before it (not the whole map, so that
-        a snap onto the map as first seen shows as a disagreement with the loop edge), plus the odometry."""
+        """Edge k-1 -> k: the relative pose of the two keyframes as the front end placed them (each matched
+        against the whole map), with the information of keyframe k's match against the keyframes just before it
+        (along the directions that match constrains) plus the odometry's.
+
+        The relative pose is not the local match's own: composed along the path, matches against only the few
+        keyframes before each drifted 2-6 cm from the first keyframe while the keyframes, matched against the map
+        as first seen, stayed within 1 cm, and the first loop edge then pulled the map onto that chain (an office
+        and a maze ended 9.4 / 9.5 cm off with loop closure, 0.4 / 1.3 cm without; docs/slam.md). So the graph
+        moves the keyframes only as far as its loop edges disagree with them."""
         c = self.config
         prev = self.keyframes[k - 1].pose
         res = self._match_keyframe(k, range(max(0, k - c.loop_local_keyframes), k), c.max_correspondence)
@@ -766,8 +774,7 @@ class ScanMatchingSlam:
             matched = se2_from_matrix(res.T)
             corr = se2_compose(se2_inverse(pose_k), matched)
             if np.hypot(corr[0], corr[1]) <= c.max_correction_translation:
-                pose_k = matched
-                info = info + match_information(res, matched, c.loop_match_sigma)
+                info = info + match_information(res, pose_k, c.loop_match_sigma)
         self.graph.add_edge(k - 1, k, se2_compose(se2_inverse(prev), pose_k), info)
 
     def _loop_candidates(self, k: int) -> np.ndarray:

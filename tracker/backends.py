@@ -14,7 +14,7 @@ from collections.abc import Callable
 from typing import NamedTuple
 
 from eventbot.errors import quote
-from tracker import binning, discard, registration
+from tracker import binning, discard, events, registration
 from tracker.config import ConfigError
 from tracker.registration import BatchRegistration, FeatureBank
 
@@ -32,6 +32,8 @@ class Backend(NamedTuple):
     # consecutive event frames of one event block registered and discarded in one call, from the events
     # (tracker.fast.run_frames), or None: the tracker calls register_and_discard frame by frame
     run_frames: Callable | None = None
+    # the quick test that a chunk of events is all valid (tracker.events.validate_events' all_valid)
+    events_valid: Callable = events.all_valid_numpy
 
 
 def _per_feature(name: str, register: Callable) -> Backend:
@@ -70,6 +72,7 @@ def _fast() -> Backend:
         fast.register_and_discard_fast,
         None,  # it registers from the events (run_frames): no event image is needed
         fast.run_frames,
+        fast.events_valid,
     )
 
 

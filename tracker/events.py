@@ -43,7 +43,7 @@ def make_events(x, y, t, p, *, sort: bool = False) -> np.ndarray:
     return ev
 
 
-def _valid_fast(events: np.ndarray, sensor_size: tuple[int, int] | None) -> bool:
+def all_valid_numpy(events: np.ndarray, sensor_size: tuple[int, int] | None) -> bool:
     """True when every check of :func:`validate_events` passes, with reductions and one comparison of the times (no
     index arrays); False sends it through the checks that name the first offending event. Times sorted with ``>=``
     everywhere (False for NaN) between finite ends are all finite."""
@@ -59,11 +59,18 @@ def _valid_fast(events: np.ndarray, sensor_size: tuple[int, int] | None) -> bool
 
 
 def validate_events(
-    events: np.ndarray, sensor_size: tuple[int, int] | None = None, *, where: str = "events"
+    events: np.ndarray,
+    sensor_size: tuple[int, int] | None = None,
+    *,
+    where: str = "events",
+    all_valid=all_valid_numpy,
 ) -> np.ndarray:
     """Check an event array: dtype, sorted times, polarity and (optionally) coordinates inside ``(width, height)``.
 
     Returns the array unchanged; raises :class:`EventFormatError` naming the first offending index otherwise.
+    ``all_valid(events, sensor_size)`` is the quick test that all is well (:func:`all_valid_numpy`, or the ``fast``
+    backend's one compiled pass, :func:`tracker.fast.events_valid`); when it says no, the checks below find the event
+    to name.
     """
     if not isinstance(events, np.ndarray) or events.dtype != EVENT_DTYPE:
         got = getattr(events, "dtype", type(events).__name__)
@@ -72,7 +79,7 @@ def validate_events(
         raise EventFormatError(f"{where}: expected a 1-D event array, got shape {events.shape}")
     if events.size == 0:
         return events
-    if _valid_fast(events, sensor_size):
+    if all_valid(events, sensor_size):
         return events
     t = events["t"]
     if not np.all(np.isfinite(t)):

@@ -682,6 +682,28 @@ def run_frames(
     )
 
 
+@njit(cache=True)
+def _events_valid(x, y, t, p, w, h):
+    """One pass over the events: finite times that never go back, polarity -1 or +1, and (w > 0) pixels inside a
+    w x h sensor."""
+    n = len(t)
+    if not (np.isfinite(t[0]) and np.isfinite(t[n - 1])):
+        return False
+    for i in range(n):
+        if (i > 0 and not t[i] >= t[i - 1]) or (p[i] != 1 and p[i] != -1):
+            return False
+        if w > 0 and (x[i] >= w or y[i] >= h):
+            return False
+    return True
+
+
+def events_valid(events: np.ndarray, sensor_size: tuple[int, int] | None) -> bool:
+    """:func:`tracker.events.all_valid_numpy` in one compiled pass instead of six numpy passes over the event fields
+    (shapes_6dof, 1.7 M events: ~14 ms a run in numpy)."""
+    w, h = sensor_size if sensor_size is not None else (0, 0)
+    return bool(_events_valid(events["x"], events["y"], events["t"], events["p"], int(w), int(h)))
+
+
 # §3.4 (tracker.discard), the same function compiled: ~10 us per event frame instead of ~80 us in numpy (60 features)
 move_and_discard_compiled = njit(cache=True)(move_and_discard_arrays)
 

@@ -156,7 +156,9 @@ class Tracker:
         """Feed a chunk of events (sorted, continuing the previous chunk); returns the event frames completed."""
         if events.size == 0:
             return []
-        validate_events(events, self.sensor_size, where="Tracker.step events")
+        validate_events(
+            events, self.sensor_size, where="Tracker.step events", all_valid=self.backend.events_valid
+        )
         if self._last_t is not None and events["t"][0] < self._last_t:
             raise EventFormatError(
                 f"Tracker.step: this chunk starts at t={events['t'][0]:.9f} s, before the end of the previous one "

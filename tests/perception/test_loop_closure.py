@@ -184,6 +184,18 @@ def test_loop_closure_takes_the_injected_drift_back(ring_runs):
     assert sum(u.degenerate > 0 for u in s1.history) > 0.1 * len(s1.history)  # the south corridor
 
 
+def test_loop_closure_leaves_an_accurate_map_where_it_is():
+    # exact odometry: the front end keeps every keyframe within a few mm, and the loop edges agree with them. The
+    # graph must not move the keyframes onto the chain of local matches (each keyframe against the few before
+    # it), which drifts: that chain put the keyframes 1.4 cm off here, and 9.5 cm in a simulated maze
+    s0, _, end0, kf0 = drive_ring(SlamConfig(loop_closure=False), scale_error=0.0)
+    s1, _, end1, kf1 = drive_ring(SlamConfig(), scale_error=0.0)
+    assert len(s1.loop_closures) >= 10  # the loops were closed (and verified)
+    assert kf0.max() < 0.006
+    assert kf1.max() <= kf0.max() + 0.002 and kf1.mean() <= kf0.mean() + 0.001
+    assert end1 <= end0 + 0.002
+
+
 def test_loop_closure_needs_the_degeneracy_handling_on_the_ring():
     # without it the south corridor's matches claim to fix the length, and the graph believes them
     _, _, end, _ = drive_ring(SlamConfig(degeneracy_threshold=0.0))

@@ -10,7 +10,7 @@ import pytest
 from tracker.backends import _then_discard, load_backend
 from tracker.binning import Binner, event_image, fill_frames
 from tracker.config import BinningConfig, preset
-from tracker.events import EVENT_DTYPE, EventFormatError, validate_events
+from tracker.events import EVENT_DTYPE, EventFormatError, all_valid_numpy, validate_events
 from tracker.pipeline import ArrayFrame, ListFrameSource, Tracker, track_events
 
 SIZE = (24, 18)
@@ -135,9 +135,13 @@ def test_the_fast_and_reference_registration_paths_give_the_same_tracks_end_to_e
         (lambda ev: ev["y"].__setitem__(12, SIZE[1]), r"event 12 at \(x=\d+, y=18\) is outside"),
     ],
 )
-def test_event_validation_names_the_first_offending_event(edit, message):
+@pytest.mark.parametrize("quick", ["numpy", "compiled"])
+def test_event_validation_names_the_first_offending_event(edit, message, quick):
+    """The same errors whichever quick test runs first: numpy's reductions, or the fast backend's compiled pass."""
+    all_valid = all_valid_numpy if quick == "numpy" else load_backend("fast").events_valid
     ev = _events(np.random.default_rng(4), 100)
-    assert validate_events(ev, SIZE) is ev
+    assert all_valid(ev, SIZE) and validate_events(ev, SIZE, all_valid=all_valid) is ev
     edit(ev)
+    assert not all_valid(ev, SIZE)
     with pytest.raises(EventFormatError, match=message):
-        validate_events(ev, SIZE)
+        validate_events(ev, SIZE, all_valid=all_valid)
