@@ -27,8 +27,8 @@ class Backend(NamedTuple):
     # (event_image, bank, half, tracking, icp, sensor_size) -> tracker.discard.Discarded: registration and the
     # §3.4 rule of one event frame, applied to the bank (register_bank then discard.move_and_discard, or one call)
     register_and_discard: Callable
-    # the binner's image fill: tracker.binning.fill_frames, or None: images built only when asked for
-    fill_frames: Callable | None = binning.fill_frames
+    # the binner's image fill (tracker.binning.fill_frames) for the frames registered one by one
+    fill_frames: Callable = binning.fill_frames
     # consecutive event frames of one event block registered and discarded in one call, from the events
     # (tracker.fast.run_frames), or None: the tracker calls register_and_discard frame by frame
     run_frames: Callable | None = None
@@ -70,7 +70,7 @@ def _fast() -> Backend:
         fast.register_fast_bank,
         fast.move_and_discard_compiled,
         fast.register_and_discard_fast,
-        None,  # it registers from the events (run_frames): no event image is needed
+        binning.fill_frames,
         fast.run_frames,
         fast.events_valid,
     )

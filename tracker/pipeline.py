@@ -129,10 +129,12 @@ class Tracker:
         self.sensor_size = sensor_size
         self.frames = frames
         self.backend = load_backend(config.backend)
-        self.binner = Binner(config.binning, sensor_size, self.backend.fill_frames)
-        # frames run in one compiled call where no per-frame step of Python is asked for (tracker.fast.run_frames)
+        # frames run in one compiled call where no per-frame step of Python is asked for (tracker.fast.run_frames),
+        # from the events: their images are then built only if asked for
         watch = config.binning.mode == "adaptive" or config.tracking.overlap_check
         self._run_frames = None if watch else self.backend.run_frames
+        fill = self.backend.fill_frames if self._run_frames is None else None
+        self.binner = Binner(config.binning, sensor_size, fill)
         # a bit per pixel (tracker.fast.run_frames)
         self._bits = (
             np.zeros((sensor_size[1], -(-sensor_size[0] // 64)), np.uint64) if self._run_frames else None
