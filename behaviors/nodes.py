@@ -47,6 +47,10 @@ BB_DEFAULTS = {
     "goal_view": None,  # (x, y, yaw) current inspection viewpoint
     "last_image_stamp": -1.0,  # capture time of the latest image processed
     "sensor_age": None,  # {"lidar", "odometry", "camera"}: s of robot clock since each sensor's latest reading
+    # what the tree noticed of faulty sensors, for a reason that names them (faults_noticed): per sensor
+    # (times it went stale, s it was stale in all), from Sensors_Fresh?; input counts from Sensors_To_BB
+    "stale_episodes": {},
+    "input_faults": {},
 }
 
 
@@ -54,7 +58,7 @@ def init_blackboard() -> None:
     """Reset the global blackboard to the mission's initial values."""
     py_trees.blackboard.Blackboard.clear()
     for k, v in BB_DEFAULTS.items():
-        py_trees.blackboard.Blackboard.set("/" + k, list(v) if isinstance(v, list) else v)
+        py_trees.blackboard.Blackboard.set("/" + k, type(v)(v) if isinstance(v, list | dict) else v)
 
 
 class _Node(py_trees.behaviour.Behaviour):
@@ -92,7 +96,7 @@ class SensorsToBlackboard(_Node):
     neighbouring beam confirms are dropped, counted in ``speckles``), so that neither the SLAM, the grid nor the
     obstacle stop sees them."""
 
-    WRITE = ("t", "pose", "scan_points", "grid", "new_images", "sensor_age")
+    WRITE = ("t", "pose", "scan_points", "grid", "new_images", "sensor_age", "input_faults")
 
     def __init__(
         self, name: str, max_odometry_gap: float = 0.25, scan_filter: ScanFilterConfig | None = None
@@ -169,6 +173,11 @@ class SensorsToBlackboard(_Node):
             self.bb.pose = self.slam.pose
         self.bb.grid = self.slam.grid
         self.bb.new_images = images
+        self.bb.input_faults = {
+            "speckles": self.speckles,
+            "odometry_gaps": self.dropped,
+            "slip": int(getattr(self.slam, "slip_matches", 0) + getattr(self.slam, "slip_recoveries", 0)),
+        }
         self.feedback_message = f"{len(scans)} scans, {len(images)} images"
         return Status.RUNNING
 
@@ -399,17 +408,35 @@ class SensorsFresh(_Node):
     ``camera_timeout``."""
 
     READ = ("sensor_age",)
-    WRITE = ("failure_reason",)
+    WRITE = ("failure_reason", "stale_episodes")
 
     def __init__(self, name: str, config: StaleConfig | None = None):
         super().__init__(name)
         self.config = config or StaleConfig()
         self.pauses = 0  # times the task was stopped for stale data
         self._paused = False
+        #: per sensor: [times it went stale (past its ``*_after`` limit), s of robot clock it was stale in all]
+        self.episodes: dict[str, list] = {}
+        self._stale_before: set[str] = set()
+        self._t_last: float | None = None
+
+    def _count(self, ages) -> None:
+        """Each sensor's stale episodes and time, over the ticks (the camera's too: it does not pause the task)."""
+        now = self.now()
+        dt = 0.0 if self._t_last is None else max(now - self._t_last, 0.0)
+        self._t_last = now
+        stale = set(stale_sensors(ages, self.config, ("lidar", "odometry", "camera")))
+        for k in stale:
+            e = self.episodes.setdefault(k, [0, 0.0])
+            e[0] += k not in self._stale_before
+            e[1] += dt if k in self._stale_before else 0.0
+        self._stale_before = stale
+        self.bb.stale_episodes = {k: (n, round(s, 1)) for k, (n, s) in self.episodes.items()}
 
     def update(self) -> Status:
         ages = self.bb.sensor_age
         c = self.config
+        self._count(ages)
         limit_key = {k: "camera_timeout" if k == "camera" else "timeout" for k in ages or {}}
         over = {k: a for k, a in (ages or {}).items() if a > getattr(c, limit_key[k])}
         if over:
@@ -528,8 +555,30 @@ class CameraCoverageUpdate(_Node):
 
 
 # --- sim-clock timeout ------------------------------------------------------------------------------------------
+def faults_noticed(stale_episodes: dict | None, input_faults: dict | None) -> str:
+    """What the tree noticed of faulty sensors during the run, in words ("camera stale 3x for 21.0 s, lidar
+    stale 1x for 4.2 s, wheel slip in 12 scan matches"); empty when it noticed nothing. Built only from the
+    tree's own counters (``stale_episodes`` from Sensors_Fresh?, ``input_faults`` from Sensors_To_BB), never from
+    the simulator's fault log."""
+    parts = [
+        f"{k} stale {n}x for {s:.1f} s"
+        for k in ("camera", "lidar", "odometry")
+        if (n := (stale_episodes or {}).get(k, (0, 0.0))[0]) > 0
+        for s in [stale_episodes[k][1]]
+    ]
+    inputs = input_faults or {}
+    if inputs.get("odometry_gaps"):
+        parts.append(f"{inputs['odometry_gaps']} scans / images dropped in odometry gaps")
+    if inputs.get("slip"):
+        parts.append(f"wheel slip in {inputs['slip']} scan matches")
+    if inputs.get("speckles"):
+        parts.append(f"{inputs['speckles']} lone lidar returns dropped")
+    return ", ".join(parts)
+
+
 class SimTimeout(py_trees.decorators.Decorator):
-    """FAILURE (and the child stopped) once the child ran longer than ``duration`` seconds of robot clock."""
+    """FAILURE (and the child stopped) once the child ran longer than ``duration`` seconds of robot clock; the
+    reason says what the tree noticed of faulty sensors meanwhile (:func:`faults_noticed`)."""
 
     def __init__(self, name: str, child: py_trees.behaviour.Behaviour, duration: float):
         super().__init__(name=name, child=child)
@@ -538,6 +587,8 @@ class SimTimeout(py_trees.decorators.Decorator):
         self.finish_time = np.inf
         self.bb = self.attach_blackboard_client(name=name)
         self.bb.register_key(key="failure_reason", access=Access.WRITE)
+        for k in ("stale_episodes", "input_faults"):
+            self.bb.register_key(key=k, access=Access.READ)
 
     def setup(self, **kwargs) -> None:
         self.robot = kwargs.get("robot", self.robot)
@@ -549,7 +600,13 @@ class SimTimeout(py_trees.decorators.Decorator):
         now = self.robot.now()
         if self.decorated.status == Status.RUNNING and now > self.finish_time:
             self.decorated.stop(Status.INVALID)
-            self.bb.failure_reason = f"time budget of {self.duration:g} s sim time exhausted"
+            noticed = faults_noticed(
+                self.bb.get("stale_episodes") if self.bb.exists("stale_episodes") else None,
+                self.bb.get("input_faults") if self.bb.exists("input_faults") else None,
+            )
+            self.bb.failure_reason = f"time budget of {self.duration:g} s sim time exhausted" + (
+                f"; noticed: {noticed}" if noticed else ""
+            )
             self.feedback_message = "timed out"
             return Status.FAILURE
         self.feedback_message = f"{max(self.finish_time - now, 0.0):.1f} s left"

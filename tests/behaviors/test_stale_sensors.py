@@ -16,7 +16,9 @@ from behaviors.nodes import (
     MarkerEstimate,
     SensorsFresh,
     SensorsToBlackboard,
+    SimTimeout,
     StaleConfig,
+    faults_noticed,
     init_blackboard,
 )
 from perception.readings import LidarScan, Odometry, SensorBatch
@@ -134,6 +136,54 @@ def test_a_quiet_camera_ends_the_task_only_after_its_own_timeout():
     reason = BB.get("/failure_reason")
     assert reason.startswith("camera stale for 6.") and "tree.stale.camera_timeout 6 s" in reason
     assert robot.t == pytest.approx(6.2, abs=0.11)
+
+
+def _timed(robot, duration, cfg=None):
+    init_blackboard()
+    sensors, guard, task = SensorsToBlackboard("s"), SensorsFresh("g", cfg or StaleConfig()), Task()
+    seq = py_trees.composites.Sequence("guarded", memory=False, children=[guard, task])
+    timeout = SimTimeout("budget", seq, duration)
+    root = py_trees.composites.Parallel(
+        "root", policy=py_trees.common.ParallelPolicy.SuccessOnSelected([timeout], synchronise=False)
+    )
+    root.add_children([sensors, timeout])
+    for node in root.iterate():
+        node.setup(robot=robot, slam=ScanMatchingSlam(initial_pose=(0.0, 0.0, 0.0)))
+    return root, guard
+
+
+def test_a_spent_time_budget_names_the_stale_sensors_the_tree_noticed():
+    robot = QuietableRobot()  # it has no camera: stale once its first 2 s are over (camera_after)
+    root, guard = _timed(robot, 8.0, StaleConfig(camera_after=2.0))
+    for k in range(100):
+        robot.quiet = {"lidar"} if 10 <= k < 30 or 50 <= k < 60 else set()  # 2 s and 1 s without scans
+        root.tick_once()
+        if root.status != Status.RUNNING:
+            break
+        robot.advance()
+    assert root.status == Status.FAILURE
+    reason = BB.get("/failure_reason")
+    assert reason.startswith("time budget of 8 s sim time exhausted; noticed: ")
+    # the last scans before the gaps at 1.0 and 5.0 s: stale (older than 0.5 s) from the ticks at 1.6 to 3.0 s
+    # and 5.6 to 6.0 s; the camera from 2 s to the end (8 s)
+    assert "lidar stale 2x for 1.8 s" in reason and "camera stale 1x for 6.0 s" in reason
+    assert "odometry" not in reason
+    assert guard.episodes["lidar"][0] == 2 and guard.pauses == 2
+
+
+def test_a_spent_time_budget_with_nothing_noticed_says_only_that():
+    robot = QuietableRobot()
+    root, _ = _timed(robot, 2.0, StaleConfig(camera_after=100.0))
+    for _ in range(40):
+        root.tick_once()
+        if root.status != Status.RUNNING:
+            break
+        robot.advance()
+    assert BB.get("/failure_reason") == "time budget of 2 s sim time exhausted"
+    assert faults_noticed({}, {"speckles": 0, "odometry_gaps": 0, "slip": 0}) == ""
+    assert faults_noticed({"odometry": (1, 0.4)}, {"slip": 3, "speckles": 12}) == (
+        "odometry stale 1x for 0.4 s, wheel slip in 3 scan matches, 12 lone lidar returns dropped"
+    )
 
 
 def test_no_reading_at_all_is_stale_from_the_first_tick():
