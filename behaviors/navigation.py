@@ -314,18 +314,25 @@ class InspectSurfaces(_Node):
         targets = self._targets(pose)
         tried = targets[: self.tries_per_tick]
         for tg in tried:
-            path = plan_path(grid, pose[:2], tg.viewpoint[:2], self.planner, cost=cost)
-            self.target = tg
-            if path is None:
+            if not self._go_to(tg, pose, cost):
                 self._give_up_target()  # marks its surface done: it is not offered again
                 continue
-            self.drv.reset(self.now())
-            self.drv.follower = PathFollower(path.points, self._look, goal_yaw=float(tg.viewpoint[2]))
-            self.drv.planned_t = self.now()
-            self.bb.path = path.points
-            self.bb.goal_view = tg.viewpoint
             return True
         return len(targets) > len(tried)
+
+    def _go_to(self, tg: InspectionTarget, pose, cost=None) -> bool:
+        """``tg`` the target, and a path planned to its viewpoint to follow; False when A* finds none."""
+        grid = self.bb.grid
+        path = plan_path(grid, pose[:2], tg.viewpoint[:2], self.planner, cost=cost)
+        self.target = tg
+        if path is None:
+            return False
+        self.drv.reset(self.now())
+        self.drv.follower = PathFollower(path.points, self._look, goal_yaw=float(tg.viewpoint[2]))
+        self.drv.planned_t = self.now()
+        self.bb.path = path.points
+        self.bb.goal_view = tg.viewpoint
+        return True
 
     def _targets(self, pose) -> list[InspectionTarget]:
         """The unseen surfaces' viewpoints, nearest first."""
@@ -397,6 +404,11 @@ class InspectGlimpse(InspectSurfaces):
     again. FAILURE without a glimpse to follow or a viewpoint for it (the explorers after it run; a glimpse
     without a viewpoint stays pending, looked at again as the map grows).
 
+    A viewpoint visit interrupted before its dwell was over (a stale-sensor pause stops the task; the marker's
+    approach pre-empts it) is resumed when the node runs again: the same viewpoint, whether or not its surface
+    still counts as unseen (the camera went on marking surfaces while the robot stood, short of the viewpoint and
+    turned away from it; an office under harsh faults then dropped the viewpoint and explored for 2 minutes).
+
     A marker seen at 75 deg has a known position but an ambiguous facing; a 1.7 Hz camera that loses frames may
     not pass it at a better angle for minutes (an office under harsh faults ran out of time after such a glimpse)."""
 
@@ -417,6 +429,8 @@ class InspectGlimpse(InspectSurfaces):
         self.handled: list[np.ndarray] = []  # glimpses followed (or with no viewpoint)
         self._glimpse: np.ndarray | None = None  # (marker x, y, camera x, y)
         self._visits = 0
+        self._interrupted: InspectionTarget | None = None  # a visit stopped before its dwell was over
+        self.resumed = 0  # visits resumed after an interruption
 
     def _new_glimpse(self) -> np.ndarray | None:
         g = self.bb.marker_glimpse
@@ -449,6 +463,23 @@ class InspectGlimpse(InspectSurfaces):
             self.handled.append(self._glimpse[:2].copy())
         self._glimpse, self._visits = None, 0
 
+    def terminate(self, new_status: Status) -> None:
+        if new_status == Status.INVALID and self.target is not None and self._glimpse is not None:
+            self._interrupted = self.target  # stopped from outside mid-visit: resumed at the next run
+        super().terminate(new_status)
+
+    def _resume(self) -> bool:
+        """Back on the way to the viewpoint whose visit was interrupted; False when there is none (or no path)."""
+        tg, self._interrupted = self._interrupted, None
+        pose = self.bb.pose
+        if tg is None or pose is None or self.bb.grid is None or self.bb.stuck:
+            return False
+        if self._go_to(tg, pose):
+            self.resumed += 1
+            return True
+        self.target = None
+        return False
+
     def update(self) -> Status:
         if self.target is None:
             g = self._new_glimpse()
@@ -456,11 +487,14 @@ class InspectGlimpse(InspectSurfaces):
                 self._glimpse is None or np.hypot(*(g[:2] - self._glimpse[:2])) >= self.radius
             ):
                 self._glimpse, self._visits = g, 0  # a new place (the latest glimpse wins)
+                self._interrupted = None
             elif g is not None:
                 self._glimpse[2:] = g[2:]  # the same place: the latest camera
             if self._glimpse is None:
                 self.feedback_message = "no glimpse of the marker to follow"
                 return Status.FAILURE
+            if self._interrupted is not None:
+                self._resume()
         reason = self.bb.failure_reason
         status = super().update()
         if status == Status.FAILURE:

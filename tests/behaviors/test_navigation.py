@@ -161,6 +161,34 @@ def test_inspect_glimpse_looks_at_the_surface_where_the_marker_was_glimpsed(room
     assert tick(ins) == Status.FAILURE and len(ins.handled) == 1
 
 
+def test_inspect_glimpse_resumes_a_visit_a_stale_pause_interrupted(room_bb):
+    """A stale-sensor pause stops the task mid-visit; meanwhile the camera, still running, marks the surface seen
+    from where the robot stood (short of the viewpoint, turned away). Back, the node goes on to that viewpoint
+    instead of finding no unseen surface there and leaving the glimpse to the explorers."""
+    from behaviors.navigation import InspectGlimpse
+
+    BB.set("/failure_reason", None)
+    robot = ScriptedRobot()
+    ins = InspectGlimpse("glimpse")
+    ins.setup(robot=robot)
+    BB.set("/marker_glimpse", np.array([6.0, 2.1, 5.0, 0.2]))
+    assert tick(ins) == Status.RUNNING
+    visit = ins.target
+    ins.stop(Status.INVALID)  # Sensors_Fresh? paused the task
+    BB.get("/coverage").viewed[BB.get("/grid").occupied()] = True  # every surface now counts as seen
+    assert tick(ins) == Status.RUNNING
+    assert ins.target is visit and ins.resumed == 1 and ins._visits == 0
+    assert robot.commands[-1][0] > 0 or robot.commands[-1][1] != 0  # on its way again
+    # a visit that ended (the viewpoint reached, the dwell over) is not resumed after the next interruption
+    BB.set("/pose", np.array(visit.viewpoint))
+    for _ in range(3):
+        tick(ins)
+        robot.t += 5.0
+    assert ins.visited == 1 and ins.target is None
+    ins.stop(Status.INVALID)
+    assert ins._interrupted is None
+
+
 def test_inspect_glimpse_skips_surfaces_the_camera_saw_square_on(room_bb):
     """Seen square-on from (3.0, 2.0), a marker on that wall would have been read: no surface there to look at."""
     from behaviors.navigation import InspectGlimpse
