@@ -13,7 +13,7 @@ import numpy as np
 from py_trees.common import Status
 
 from behaviors.frontiers import FrontierConfig, InspectionTarget, find_frontiers, inspection_targets
-from behaviors.nodes import _Node
+from behaviors.nodes import StaleConfig, _Node, stale_sensors
 from behaviors.planning import (
     ControllerConfig,
     PathFollower,
@@ -271,15 +271,25 @@ class InspectSurfaces(_Node):
     """Once the lidar map is complete: visit viewpoints in front of surfaces the camera has not seen yet.
 
     The camera sees less than the lidar (a 75 deg field of view, a marker readable up to ~2 m): a marker can face
-    a wall the robot only passed. FAILURE when no unseen reachable surface is left (the mission's end)."""
+    a wall the robot only passed. FAILURE when no unseen reachable surface is left (the mission's end). The dwell
+    at a viewpoint counts its time only while the camera is fresh (``stale.camera_after``): a camera that delivers
+    nothing there has not looked."""
 
-    READ = ("pose", "grid", "scan_points", "stuck", "coverage", "last_image_stamp")
+    READ = ("pose", "grid", "scan_points", "stuck", "coverage", "last_image_stamp", "sensor_age")
     WRITE = ("stuck", "failure_reason", "path", "goal_view")
 
     def __init__(
-        self, name: str, planner=None, controller=None, nav=None, dwell: float = 4.0, recheck: float = 1.0
+        self,
+        name: str,
+        planner=None,
+        controller=None,
+        nav=None,
+        dwell: float = 4.0,
+        recheck: float = 1.0,
+        stale: StaleConfig | None = None,
     ):
         super().__init__(name)
+        self.stale = stale or StaleConfig()
         self.planner = planner or PlannerConfig()
         self.controller = controller or ControllerConfig()
         # a viewpoint need not be reached to the centimetre: 12 cm and 8 deg will do
@@ -292,6 +302,8 @@ class InspectSurfaces(_Node):
         self.drv = _Driver(self.nav)
         self.target: InspectionTarget | None = None
         self._arrived_t = None
+        self._dwelt = 0.0  # s of the dwell counted (while the camera was fresh)
+        self._dwell_t = 0.0  # robot clock at the dwell's latest tick
         self._empty_until = -np.inf
         self.visited = 0
         self.tries_per_tick = 5  # A* searches per tick at most (update() must not block)
@@ -370,14 +382,18 @@ class InspectSurfaces(_Node):
         if self._arrived_t is not None:  # dwell at the viewpoint so the camera delivers frames
             self.robot.stop()
             seen = self.bb.last_image_stamp >= self._arrived_t + 0.1  # an image taken here was processed
-            if seen or t - self._arrived_t >= self.dwell:
+            if not stale_sensors(self.bb.sensor_age, self.stale, ("camera",)):
+                self._dwelt += t - self._dwell_t
+            self._dwell_t = t
+            if seen or self._dwelt >= self.dwell:
                 self.visited += 1
                 self._give_up_target()
             return Status.RUNNING
         cmd = self.drv.follower.command(pose, self.bb.scan_points)
         if cmd.done:
             self.robot.stop()
-            self._arrived_t = t
+            self._arrived_t = self._dwell_t = t
+            self._dwelt = 0.0
             return Status.RUNNING
         if self.drv.stuck(t, pose, cmd):
             self.robot.stop()
@@ -423,8 +439,9 @@ class InspectGlimpse(InspectSurfaces):
         radius: float = 0.6,
         min_angle: float = 45.0,
         max_visits: int = 3,
+        stale: StaleConfig | None = None,
     ):
-        super().__init__(name, planner, controller, nav)
+        super().__init__(name, planner, controller, nav, stale=stale)
         self.radius, self.min_angle, self.max_visits = float(radius), float(min_angle), int(max_visits)
         self.handled: list[np.ndarray] = []  # glimpses followed (or with no viewpoint)
         self._glimpse: np.ndarray | None = None  # (marker x, y, camera x, y)

@@ -94,9 +94,11 @@ def build_task(cfg: TreeConfig, max_sim_time: float) -> py_trees.behaviour.Behav
         "Explore",
         memory=False,
         children=[
-            InspectGlimpse("Inspect_Glimpse", cfg.planner, cfg.explore_controller, cfg.nav),
+            InspectGlimpse("Inspect_Glimpse", cfg.planner, cfg.explore_controller, cfg.nav, stale=cfg.stale),
             ExploreFrontiers("Explore_Frontiers", cfg.frontier, cfg.planner, cfg.explore_controller, cfg.nav),
-            InspectSurfaces("Inspect_Surfaces", cfg.planner, cfg.explore_controller, cfg.nav),
+            InspectSurfaces(
+                "Inspect_Surfaces", cfg.planner, cfg.explore_controller, cfg.nav, stale=cfg.stale
+            ),
             Recover("Recover_Explore"),
         ],
     )

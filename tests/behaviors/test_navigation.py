@@ -135,6 +135,26 @@ def test_explore_blacklists_a_frontier_without_progress_and_takes_the_next():
     )  # the other end
 
 
+def test_the_dwell_at_a_viewpoint_counts_only_while_the_camera_is_fresh(room_bb):
+    robot = ScriptedRobot()
+    ins = InspectSurfaces("ins")  # dwell 4 s, the camera stale after 3 s without an image
+    ins.setup(robot=robot)
+    BB.set("/sensor_age", {"lidar": 0.1, "odometry": 0.02, "camera": 0.2})
+    assert tick(ins) == Status.RUNNING and ins.target is not None
+    BB.set("/pose", np.array(ins.target.viewpoint))
+    tick(ins)  # arrived: the dwell starts
+    for k in range(30):  # 3 s fresh, 6 s stale (no image), then fresh again
+        robot.t = 0.3 * (k + 1)
+        BB.set("/sensor_age", {"lidar": 0.1, "odometry": 0.02, "camera": 5.0 if 10 <= k < 30 else 0.2})
+        tick(ins)
+    assert ins.visited == 0 and ins.target is not None  # 3 s counted of 9
+    for k in range(30, 35):
+        robot.t = 0.3 * (k + 1)
+        BB.set("/sensor_age", {"lidar": 0.1, "odometry": 0.02, "camera": 0.2})
+        tick(ins)
+    assert ins.visited == 1  # 4 s counted, no image taken there: given up
+
+
 def test_inspect_glimpse_looks_at_the_surface_where_the_marker_was_glimpsed(room_bb, monkeypatch):
     from behaviors.navigation import InspectGlimpse
 
