@@ -521,7 +521,9 @@ class InspectGlimpse(InspectSurfaces):
             if self._visits > 0:
                 self._done()
         elif self.target is not None and self._glimpse is not None:
-            self.feedback_message = f"glimpse at {np.round(self._glimpse[:2], 2)}: {self.feedback_message}"
+            prefix = f"glimpse at {np.round(self._glimpse[:2], 2)}: "
+            if not self.feedback_message.startswith(prefix):  # the dwell leaves the last message as it was
+                self.feedback_message = prefix + self.feedback_message
         return status
 
 

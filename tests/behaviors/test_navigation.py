@@ -203,6 +203,7 @@ def test_inspect_glimpse_resumes_a_visit_a_stale_pause_interrupted(room_bb):
     BB.set("/pose", np.array(visit.viewpoint))
     for _ in range(3):
         tick(ins)
+        assert ins.feedback_message.count("glimpse at") <= 1  # once, however long the dwell
         robot.t += 5.0
     assert ins.visited == 1 and ins.target is None
     ins.stop(Status.INVALID)
