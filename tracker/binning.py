@@ -72,8 +72,8 @@ class Binner:
 
     The frames completed by one :meth:`push` are built together: their images are the slices of one K x H x W array
     (one allocation per push, not per frame), filled in one pass by ``fill`` (:func:`fill_frames`); an image is the
-    same as :func:`event_image` of the frame's events. With ``fill`` None (the ``fast`` backend, which registers from
-    the events) an image is built only when asked for (:class:`EventFrame`)."""
+    same as :func:`event_image` of the frame's events. With ``fill`` None (the tracker's runs of frames registered
+    from the events, :func:`tracker.fast.run_frames`) an image is built only when asked for (:class:`EventFrame`)."""
 
     def __init__(self, cfg: BinningConfig, sensor_size: tuple[int, int], fill=fill_frames) -> None:
         self.cfg = cfg

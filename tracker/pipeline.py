@@ -212,7 +212,8 @@ class Tracker:
         return np.concatenate(self._rows) if self._rows else np.zeros((0, 4))
 
     # ----------------------------------------------------------------------------------------------- internals
-    def _emit(self, t: float, ids: np.ndarray, centers: np.ndarray) -> None:
+    def _emit(self, t: float | np.ndarray, ids: np.ndarray, centers: np.ndarray) -> None:
+        """Track rows of ``ids`` at ``centers``, at time ``t`` (one for all, or one per row)."""
         if len(ids):
             rows = np.empty((len(ids), 4))
             rows[:, 0] = ids
@@ -365,13 +366,8 @@ class Tracker:
         self.stats.event_frames += n
         for reason, k in zip(run.dropped._fields, run.dropped):
             self.stats.dropped[reason] += k
-        if len(run.ids):
-            rows = np.empty((len(run.ids), 4))
-            rows[:, 0] = run.ids
-            rows[:, 1] = np.repeat(t[:n], np.diff(run.row_end, prepend=0))
-            rows[:, 2:] = run.xy
-            self._rows.append(rows)
-        live = np.diff(run.row_end, prepend=0)
+        live = np.diff(run.row_end, prepend=0)  # survivors of each frame
+        self._emit(np.repeat(t[:n], live), run.ids, run.xy)
         self._live += list(zip(t[:n].tolist(), live.tolist()))
         out = []
         a = 0
